@@ -1,0 +1,17 @@
+# Source this file (bash/zsh) to use the workspace: `source scripts/env.sh`.
+# Activates .venv, overlays the colcon install (like `source install/setup.bash`) and
+# isolates ROS 2 traffic to this machine. Safe to source more than once.
+_ibrl_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)"
+export VIRTUAL_ENV="$_ibrl_root/.venv"
+case ":$PATH:" in *":$VIRTUAL_ENV/bin:"*) ;; *) export PATH="$VIRTUAL_ENV/bin:$PATH" ;; esac
+if [ -f "$VIRTUAL_ENV/local_setup.sh" ]; then
+  COLCON_CURRENT_PREFIX="$VIRTUAL_ENV" . "$VIRTUAL_ENV/local_setup.sh"
+fi
+export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$VIRTUAL_ENV}"
+# No DDS packet leaves loopback (ROS_LOCALHOST_ONLY is ignored by Kilted).
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# A domain of our own unless the user chose one: tests pick distinct ids per process.
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$_ibrl_root/build/ros_log}"
+export RCUTILS_COLORIZED_OUTPUT="${RCUTILS_COLORIZED_OUTPUT:-0}"
+unset _ibrl_root

@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The test command: set-up (idempotent), lint, then the whole pytest suite.
+# Extra arguments go to pytest, e.g. scripts/test.sh -k sim -x
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+"$ROOT/scripts/setup.sh"
+# shellcheck source=/dev/null
+source "$ROOT/scripts/env.sh"
+cd "$ROOT"
+echo "[test] ruff check"
+ruff check .
+echo "[test] pytest"
+exec python -m pytest "$@"

@@ -1,0 +1,2 @@
+def main(argv=None):
+    print("highway_sim_node: placeholder")

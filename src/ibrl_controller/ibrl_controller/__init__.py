@@ -1,0 +1,1 @@
+"""ibrl_controller."""

@@ -1,0 +1,72 @@
+"""Shared fixtures. Importing ros_harness isolates this test process (domain, loopback, logs)
+before rclpy is ever initialised."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+import ros_harness
+
+ros_harness.isolate_process()
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def ros_context():
+    """A fresh, initialised rclpy context for one test; shut down afterwards."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        yield context
+    finally:
+        if context.ok():
+            rclpy.shutdown(context=context)
+
+
+@pytest.fixture
+def executor(ros_context):
+    """A single-threaded executor in the test's context. Nodes made with `make_node` are
+    added to it and destroyed at teardown, so no node or thread outlives the test."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    ex = SingleThreadedExecutor(context=ros_context)
+    try:
+        yield ex
+    finally:
+        for node in list(ex.get_nodes()):
+            ex.remove_node(node)
+            node.destroy_node()
+        ex.shutdown(timeout_sec=1.0)
+
+
+@pytest.fixture
+def make_node(ros_context, executor):
+    """make_node(name) or make_node(NodeClass, *args, **kw): a node added to the executor."""
+    from rclpy.node import Node
+
+    def _make(name_or_cls, *args, **kwargs):
+        if isinstance(name_or_cls, str):
+            node = Node(name_or_cls, context=ros_context, **kwargs)
+        else:
+            node = name_or_cls(*args, context=ros_context, **kwargs)
+        executor.add_node(node)
+        return node
+
+    return _make
+
+
+@pytest.fixture
+def spin_until(executor):
+    """spin_until(predicate, timeout=5.0) -> bool, bound to the test's executor."""
+
+    def _spin(predicate, timeout: float = 5.0):
+        return ros_harness.spin_until(executor, predicate, timeout)
+
+    return _spin

@@ -1,0 +1,135 @@
+"""Test harness for node logic over real rclpy and real DDS (no launch_testing, no mocks).
+
+Isolation is built in: importing this module (conftest does) pins this test process to
+loopback discovery, a ROS_DOMAIN_ID no other process on the machine holds (claimed with a
+lock file), and a temporary ROS_LOG_DIR. Child processes started with `ros_env()` inherit
+the same domain, so a test can talk to the executables it starts and to nothing else.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+DOMAIN_RANGE = range(10, 100)  # 0-101 are valid on Linux with the default port mapping
+_LOCK_DIR = Path(tempfile.gettempdir()) / "ibrl-ros-domains"
+_held_lock = None  # file object kept open for the life of the process
+
+
+def claim_domain_id() -> int:
+    """Claim a ROS_DOMAIN_ID not held by any other process on this machine."""
+    global _held_lock
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for i in range(len(DOMAIN_RANGE)):
+        domain = DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)]
+        f = open(_LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held until exit
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.close()
+            continue
+        _held_lock = f
+        return domain
+    raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_RANGE}")
+
+
+def isolate_process() -> int:
+    """Set the ROS isolation variables for this process (idempotent); returns the domain."""
+    if "IBRL_TEST_DOMAIN" not in os.environ:
+        domain = claim_domain_id()
+        os.environ["IBRL_TEST_DOMAIN"] = str(domain)
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["ROS_LOG_DIR"] = tempfile.mkdtemp(prefix="ibrl-ros-log-")
+        os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    return int(os.environ["IBRL_TEST_DOMAIN"])
+
+
+def ros_env(**extra: str) -> dict[str, str]:
+    """Environment for a child process: the parent's, intact (the ROS wheels' bootstrap
+    needs its LD_LIBRARY_PATH), with this test process's isolation."""
+    isolate_process()
+    env = dict(os.environ)
+    env.update(extra)
+    return env
+
+
+def spin_until(
+    executor, predicate: Callable[[], bool], timeout: float = 5.0, step: float = 0.01
+) -> bool:
+    """Spin `executor` until `predicate()` is true or `timeout` seconds pass; returns the
+    predicate's final value. Never blocks longer than timeout + step."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if predicate():
+            return True
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            return bool(predicate())
+        executor.spin_once(timeout_sec=min(step, remaining))
+
+
+def spin_for(executor, seconds: float) -> None:
+    """Spin for a fixed time (to let messages that should NOT arrive have their chance)."""
+    spin_until(executor, lambda: False, timeout=seconds)
+
+
+@dataclass
+class Collector:
+    """Subscription callback that keeps every message it receives."""
+
+    messages: list = field(default_factory=list)
+
+    def __call__(self, msg) -> None:
+        self.messages.append(msg)
+
+    def __len__(self) -> int:
+        return len(self.messages)
+
+    @property
+    def last(self):
+        return self.messages[-1]
+
+
+@contextlib.contextmanager
+def ros_process(args: list[str], **extra_env: str) -> Iterator[subprocess.Popen]:
+    """Run a ROS executable (or `python -m module`) in this test's domain; on exit send
+    SIGINT, then kill after a grace period, so no process outlives the test."""
+    proc = subprocess.Popen(
+        args,
+        env=ros_env(**extra_env),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        yield proc
+    finally:
+        stop_process(proc)
+
+
+def stop_process(proc: subprocess.Popen, grace: float = 5.0) -> str:
+    """SIGINT, wait, then SIGKILL; returns what the process printed."""
+    if proc.poll() is None:
+        proc.send_signal(2)
+        try:
+            proc.wait(timeout=grace)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    out = proc.stdout.read() if proc.stdout else ""
+    return out or ""
+
+
+def python_module(module: str, *args: str) -> list[str]:
+    """argv running `module` with this interpreter."""
+    return [sys.executable, "-m", module, *args]
