@@ -7,6 +7,8 @@ case ":$PATH:" in *":$VIRTUAL_ENV/bin:"*) ;; *) export PATH="$VIRTUAL_ENV/bin:$P
 if [ -f "$VIRTUAL_ENV/local_setup.sh" ]; then
   COLCON_CURRENT_PREFIX="$VIRTUAL_ENV" . "$VIRTUAL_ENV/local_setup.sh"
 fi
+# `ibrl` (the project's CLI) on PATH; ros2-run-style executables stay in lib/<pkg>/.
+case ":$PATH:" in *":$VIRTUAL_ENV/lib/ibrl_controller:"*) ;; *) export PATH="$VIRTUAL_ENV/lib/ibrl_controller:$PATH" ;; esac
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$VIRTUAL_ENV}"
 # No DDS packet leaves loopback (ROS_LOCALHOST_ONLY is ignored by Kilted).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

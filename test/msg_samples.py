@@ -23,6 +23,7 @@ MESSAGE_TYPES = [
     "Transition",
     "LearnerStats",
     "PlannerStats",
+    "Road",
 ]
 
 _SCALARS = {

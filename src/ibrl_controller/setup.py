@@ -21,6 +21,8 @@ setup(
             "ibrl_controller_node = ibrl_controller.controller_node:main",
             "planner_node = ibrl_controller.planner_node:main",
             "ibrl = ibrl_controller.cli:main",
+            "recorder_node = ibrl_controller.bag.recorder_node:main",
+            "player_node = ibrl_controller.bag.player_node:main",
         ],
     },
 )

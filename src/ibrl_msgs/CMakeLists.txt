@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Transition.msg"
   "msg/LearnerStats.msg"
   "msg/PlannerStats.msg"
+  "msg/Road.msg"
   "srv/ResetTrial.srv"
   DEPENDENCIES std_msgs
 )

@@ -4,6 +4,8 @@
 std_msgs/Header header     # stamp = simulation time of this state; frame_id = "map"
 uint32 trial               # trial number, counting from 0; increases at every reset
 uint64 step                # control step within the trial, counting from 0
+float64 trial_time         # [s] simulated time since the start of the trial (= step * dt)
+string dynamics            # vehicle model in use: "simple" or "complex"
 float64 x                  # [m] rear-axle reference point, world frame
 float64 y                  # [m] rear-axle reference point, world frame
 float64 heading            # [rad] yaw of the body axis, CCW from +x, wrapped to (-pi, pi]

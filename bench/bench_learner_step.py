@@ -1,0 +1,123 @@
+"""Benchmark one IBRL control step (agent.step: beam-search action selection + TD update +
+storage/averaging upkeep) on one core, in a 5-D state-action space (4-D state + 1-D action).
+
+Prints, per memory size: median / p99 / max step time, the same step with a brute-force
+neighbour search (numpy scan over all instances for every query, no tree), the ratio, and the
+memory per instance. The memory is filled to its bound (max_instances = N) with instances
+spread over the state-action box, so every stored example triggers the size bound (averaging).
+
+    .venv/bin/python bench/bench_learner_step.py                  # ~1-2 min
+    .venv/bin/python bench/bench_learner_step.py --steps 5000 --sizes 1000 10000 50000 100000
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
+
+import numpy as np  # noqa: E402
+
+from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
+
+STATE_DIM = 4
+CLOCK = time.perf_counter  # --cpu-time: time.thread_time (robust on a shared, busy machine)
+
+
+def make_learner(n: int, search: str, args) -> IBRLLearner:
+    cfg = LearnerConfig(
+        max_instances=n,
+        initial_capacity=n + 2,
+        k_neighbours=args.k,
+        n_beams=args.beams,
+        neighbour_search=search,
+        epsilon_initial=0.1,
+        epsilon_floor=0.1,
+    )
+    ones = np.ones(STATE_DIM)
+    return IBRLLearner(STATE_DIM, [-1.0], [1.0], cfg, -ones, ones, seed=0)
+
+
+def fill(learner: IBRLLearner, n: int, rng: np.random.Generator) -> None:
+    x = rng.uniform(-1.0, 1.0, (n, STATE_DIM + 1))
+    v = -10.0 * (np.sum(x[:, :STATE_DIM] ** 2, axis=1) + (x[:, -1] + 0.5 * x[:, 0]) ** 2)
+    learner.q.add_instances(x, v + rng.normal(0.0, 0.1, n))
+    learner.q.index.rebuild()
+
+
+def run(learner: IBRLLearner, steps: int, warmup: int, rng: np.random.Generator) -> np.ndarray:
+    """A smooth random-walk trajectory through the state box; times each agent.step."""
+    s = rng.uniform(-0.5, 0.5, STATE_DIM)
+    times = np.empty(steps)
+    learner.begin_episode()
+    reward = 0.0
+    for i in range(warmup + steps):
+        t0 = CLOCK()
+        a = learner.step(s, reward)
+        dt = CLOCK() - t0
+        if i >= warmup:
+            times[i - warmup] = dt
+        s = np.clip(0.97 * s + 0.05 * rng.normal(size=STATE_DIM) + 0.02 * a[0], -1, 1)
+        reward = -float(s @ s)
+    return times
+
+
+def memory_per_instance(learner: IBRLLearner) -> float:
+    """Bytes per instance: memory arrays + the kd-tree's copy of the points and its indices."""
+    mem = learner.q.memory
+    b = mem.nbytes_per_instance() * mem.capacity
+    idx = learner.q.index
+    if getattr(idx, "tree", None) is not None:
+        b += idx.tree.data.nbytes + idx.tree.indices.nbytes + idx.tree_ids.nbytes
+        b += idx.tree_live.nbytes + idx.slot_tree_pos.nbytes
+        b += 2 * idx.tree.n / 16 * 64  # ~ nodes (leafsize 16), rough
+    return b / mem.count
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 50000, 100000])
+    ap.add_argument("--steps", type=int, default=1500, help="timed steps per size (kd-tree)")
+    ap.add_argument("--brute-steps", type=int, default=150, help="timed steps, brute force")
+    ap.add_argument("--warmup", type=int, default=100)
+    ap.add_argument("--k", type=int, default=24)
+    ap.add_argument("--beams", type=int, default=9)
+    ap.add_argument("--cpu-time", action="store_true",
+                    help="time with the thread's CPU clock instead of wall-clock")
+    args = ap.parse_args()
+    global CLOCK
+    if args.cpu_time:
+        CLOCK = time.thread_time
+
+    print(f"IBRL step benchmark: 4-D state + 1-D action, k={args.k}, beams={args.beams}, "
+          f"1 core (numpy {np.__version__}), clock: {'thread CPU' if args.cpu_time else 'wall'}")
+    hdr = (f"{'N':>7} | {'median ms':>9} {'p99 ms':>7} {'max ms':>7} | {'brute med':>9} "
+           f"{'brute p99':>9} | {'speed-up':>8} | {'B/inst':>6} | {'cand':>5} {'rebuilds':>8}")
+    print(hdr)
+    print("-" * len(hdr))
+    for n in args.sizes:
+        rng = np.random.default_rng(n)
+        ag = make_learner(n, "kdtree", args)
+        fill(ag, n, rng)
+        r0 = ag.q.index.rebuilds
+        t = run(ag, args.steps, args.warmup, np.random.default_rng(1))
+        cand = ag.q.search.last_candidates
+        rebuilds = ag.q.index.rebuilds - r0
+        bpi = memory_per_instance(ag)
+        bf = make_learner(n, "brute", args)
+        fill(bf, n, np.random.default_rng(n))
+        tb = run(bf, args.brute_steps, min(args.warmup, 20), np.random.default_rng(1))
+        med, p99, mx = (np.median(t) * 1e3, np.percentile(t, 99) * 1e3, t.max() * 1e3)
+        bmed, bp99 = np.median(tb) * 1e3, np.percentile(tb, 99) * 1e3
+        print(f"{n:>7} | {med:>9.3f} {p99:>7.3f} {mx:>7.2f} | {bmed:>9.3f} {bp99:>9.3f} | "
+              f"{bmed / med:>7.1f}x | {bpi:>6.0f} | {cand:>5} {rebuilds:>8}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,88 @@
+"""handcoded_controller_node: the paper's hand-coded baseline (curvature feed-forward + PD
+steering, P speed control) as a node, so the whole loop runs without learning.
+
+Subscribes /vehicle/state and /lane/geometry, answers every complete step on
+/vehicle/command (stamped with the step it answers, as lockstep mode needs)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from highway_sim import ros_convert
+from highway_sim.dynamics import DYNAMICS_NAMES
+from highway_sim.handcoded import HandcodedController, load_handcoded_gains
+from highway_sim.sim_node import STATE_QOS
+from highway_sim.step_sync import StepSynchronizer
+from ibrl_msgs.msg import LaneGeometry, VehicleCommand, VehicleState
+
+
+class HandcodedControllerNode(Node):
+    def __init__(self, **kwargs):
+        super().__init__("handcoded_controller", **kwargs)
+        self.declare_parameter(
+            "gains_file",
+            "",
+            ros_convert.descriptor("gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
+        )
+        path = self.get_parameter("gains_file").value
+        # one controller per dynamics model: each has its own tuned gains
+        self.controllers = {
+            dyn: HandcodedController(load_handcoded_gains(path, dyn) if path else None)
+            for dyn in DYNAMICS_NAMES
+        }
+        self.sync = StepSynchronizer(require_reward=False)
+        self.last_command: VehicleCommand | None = None
+        self.pub = self.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
+        self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
+        self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
+
+    def _on_state(self, msg: VehicleState) -> None:
+        if self.sync.is_repeat(msg) and self.last_command is not None:
+            self.pub.publish(self.last_command)  # the simulator did not get it: re-send
+            return
+        self._answer(self.sync.add("state", msg))
+
+    def _on_lane(self, msg: LaneGeometry) -> None:
+        self._answer(self.sync.add("lane", msg))
+
+    def _answer(self, parts) -> None:
+        if parts is None:
+            return
+        obs = ros_convert.observation_from_msgs(parts.state, parts.lane)
+        steering, acceleration = self.controllers[obs.dynamics].command(obs)
+        cmd = VehicleCommand(trial=obs.trial, step=obs.step)
+        cmd.header = parts.state.header
+        cmd.steering_angle, cmd.acceleration = float(steering), float(acceleration)
+        self.last_command = cmd
+        self.pub.publish(cmd)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    parser = argparse.ArgumentParser(
+        prog="handcoded_controller_node",
+        description="Hand-coded lane-following controller node (gains: --ros-args "
+        "--params-file config/handcoded.yaml).",
+    )
+    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = HandcodedControllerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,142 @@
+"""Conversions between the simulator core's dataclasses and ibrl_msgs messages.
+
+The only module of highway_sim besides the nodes that imports ROS. Every float is copied
+as a Python float (float64 on the wire), so a run through ROS sees bit-for-bit the numbers
+a headless run sees.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import ParameterDescriptor
+from rosgraph_msgs.msg import Clock
+
+from highway_sim.simulator import SimConfig
+from ibrl_msgs.msg import LaneGeometry, Reward, Road, TrialResult, VehicleState
+
+__all__ = [
+    "Clock",
+    "LaneGeometry",
+    "Reward",
+    "Road",
+    "TrialResult",
+    "VehicleState",
+    "clock_msg",
+    "core_parameter_defaults",
+    "descriptor",
+    "lane_msg",
+    "reward_msg",
+    "road_msg",
+    "state_msg",
+    "trial_result_msg",
+]
+
+FRAME = "map"
+
+
+def stamp(t: float) -> Time:
+    """Simulation time [s] -> builtin_interfaces/Time (exact to the nanosecond)."""
+    ns = round(t * 1e9)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def descriptor(description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=description)
+
+
+def core_parameter_defaults() -> dict[str, tuple[object, str]]:
+    """ROS parameters mirroring SimConfig's fields: name -> (default, description)."""
+    out = {}
+    for f in dataclasses.fields(SimConfig):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if isinstance(default, tuple):
+            default = [float(v) for v in default]
+        out[f.name] = (default, f.metadata.get("doc", ""))
+    return out
+
+
+def state_msg(obs, t: float) -> VehicleState:
+    msg = VehicleState()
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    msg.trial, msg.step = obs.trial, obs.step
+    msg.trial_time, msg.dynamics = obs.time, obs.dynamics
+    msg.x, msg.y, msg.heading = obs.x, obs.y, obs.heading
+    msg.speed, msg.yaw_rate, msg.lateral_velocity = obs.speed, obs.yaw_rate, obs.lateral_velocity
+    msg.steering_angle, msg.acceleration = obs.steering_angle, obs.acceleration
+    return msg
+
+
+def lane_msg(obs, t: float) -> LaneGeometry:
+    msg = LaneGeometry()
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    msg.trial, msg.step, msg.track = obs.trial, obs.step, obs.track
+    msg.target_speed = obs.target_speed
+    msg.arc_length, msg.track_length = obs.arc_length, obs.track_length
+    msg.lateral_offset, msg.heading_error = obs.lateral_offset, obs.heading_error
+    msg.lane_width, msg.road_half_width = obs.lane_width, obs.road_half_width
+    msg.curvature = obs.curvature
+    msg.preview_distance = [float(v) for v in obs.preview_distance]
+    msg.preview_curvature = [float(v) for v in obs.preview_curvature]
+    return msg
+
+
+def reward_msg(obs, reward: float, terminal: bool, truncated: bool, t: float) -> Reward:
+    msg = Reward(trial=obs.trial, step=obs.step, reward=float(reward), terminal=bool(terminal))
+    msg.truncated = bool(truncated)
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    return msg
+
+
+def trial_result_msg(summary, t: float) -> TrialResult:
+    msg = TrialResult()
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    msg.trial, msg.track, msg.dynamics = summary.trial, summary.track, summary.dynamics
+    msg.target_speed, msg.total_reward = summary.target_speed, summary.total_reward
+    msg.duration, msg.steps = summary.duration, summary.steps
+    msg.termination_reason = summary.termination_reason
+    msg.rms_lateral_error, msg.distance = summary.rms_lateral_error, summary.distance
+    return msg
+
+
+def road_msg(sim, spacing: float, t: float) -> Road:
+    """The whole road, sampled about every `spacing` metres along the centreline."""
+    track, cfg = sim.track, sim.config
+    centre = track.polyline(spacing)  # rows x, y, heading; n samples from s = 0 to length
+    left, right = track.edges(cfg.road_half_width, spacing)
+    s = np.linspace(0.0, track.length, len(centre))
+    msg = Road()
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    msg.track, msg.closed, msg.length = cfg.track, bool(track.closed), float(track.length)
+    msg.spacing = float(s[1] - s[0])
+    msg.lane_width, msg.road_half_width = float(track.lane_width), float(cfg.road_half_width)
+    msg.arc_length = s.tolist()
+    msg.centre_x, msg.centre_y = centre[:, 0].tolist(), centre[:, 1].tolist()
+    msg.left_x, msg.left_y = left[:, 0].tolist(), left[:, 1].tolist()
+    msg.right_x, msg.right_y = right[:, 0].tolist(), right[:, 1].tolist()
+    msg.curvature = [float(track.curvature_at(v)) for v in s]
+    return msg
+
+
+def clock_msg(t: float) -> Clock:
+    return Clock(clock=stamp(t))
+
+
+def observation_from_msgs(state: VehicleState, lane: LaneGeometry):
+    """Rebuild the core's Observation from the two messages of one step (the inverse of
+    state_msg + lane_msg), so controllers run the same code through ROS as headless."""
+    from highway_sim.simulator import Observation
+
+    values = {}
+    for f in dataclasses.fields(Observation):
+        if f.name == "time":
+            values["time"] = state.trial_time
+        elif f.name in ("preview_distance", "preview_curvature"):
+            values[f.name] = tuple(float(v) for v in getattr(lane, f.name))
+        elif hasattr(state, f.name) and f.name not in ("header",):
+            values[f.name] = getattr(state, f.name)
+        else:
+            values[f.name] = getattr(lane, f.name)
+    return Observation(**values)

@@ -1,0 +1,47 @@
+"""Dataclass <-> ROS 2 parameters, so every core's typed config is a node's parameter set.
+
+`declare_dataclass(node, Cls, prefix)` declares one parameter per field (default = the
+field's default; tuples become arrays); `read_dataclass` reads them back into a dict for
+`Cls.from_dict` / `Cls(**...)`, whose validation names the bad parameter.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+
+
+def field_defaults(cls, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(cls):
+        if f.name in exclude:
+            continue
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            continue
+        if isinstance(default, tuple):
+            default = list(default)
+        out[f.name] = default
+    return out
+
+
+def declare_dataclass(node, cls, prefix: str = "", exclude: tuple[str, ...] = ()) -> None:
+    for name, default in field_defaults(cls, exclude).items():
+        node.declare_parameter(
+            prefix + name, default, ParameterDescriptor(description=f"{cls.__name__}.{name}")
+        )
+
+
+def read_dataclass(node, cls, prefix: str = "", exclude: tuple[str, ...] = ()) -> dict:
+    values = {}
+    for name, default in field_defaults(cls, exclude).items():
+        value = node.get_parameter(prefix + name).value
+        if isinstance(default, list):
+            value = tuple(value)
+        values[name] = value
+    return values

@@ -1,0 +1,175 @@
+"""The lane-following controller around the IBRL learner (no ROS import).
+
+One control step: Observation -> state features s_t -> learner (DoIBRLStep, or the greedy
+policy in evaluate mode) -> action -> steering / acceleration command, clamped and checked
+finite. The ROS node and the headless trainer both call `ControllerCore.step`, so the same
+seed gives the same commands either way.
+
+Action parametrisation (`steering_reference`):
+  none         the learned action is the road-wheel angle itself (the paper's set-up).
+  feedforward  the learned action is a correction around the curvature feed-forward
+               asin(W kappa) of the hand-coded controller (Section 3): the learner only has
+               to learn the feedback part. Both are measured in docs/results.md.
+Throttle (`throttle`): held by a P speed controller (the paper's lane-following learner
+controls only the steering), or learned as a second action dimension.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+
+from ibrl_controller.features import FeatureMap
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
+
+DEFAULT_FEATURES = (
+    "lateral_offset",
+    "heading_error",
+    "curvature",
+    "preview_curvature_2",
+)
+
+
+@dataclass
+class ControllerConfig:
+    """Controller parameters (config/ibrl_controller.yaml); units in brackets."""
+
+    mode: str = "learn"  # learn | evaluate (greedy policy, no learning)
+    features: tuple[str, ...] = DEFAULT_FEATURES  # state vector s_t, see features.py
+    steering_reference: str = "feedforward"  # none | feedforward
+    feedforward_preview: int = -1  # curvature for the feed-forward: -1 under the car, i: preview i
+    steering_range: float = 0.03  # [rad] half-range of the learned steering action
+    max_steering: float = 0.15  # [rad] limit of the published steering command
+    throttle: str = "speed_controller"  # speed_controller | learned
+    acceleration_range: float = 2.0  # [m/s^2] half-range of a learned acceleration
+    speed_gain: float = 0.5  # [1/s] P gain of the speed controller
+    min_acceleration: float = -8.0  # [m/s^2] limit of the published acceleration
+    max_acceleration: float = 3.0  # [m/s^2]
+    wheelbase: float = 2.8  # [m] W, for the feed-forward asin(W kappa)
+    seed: int = 0
+    learner: LearnerConfig = field(default_factory=LearnerConfig)
+
+    def __post_init__(self) -> None:
+        self.features = tuple(self.features)
+        if isinstance(self.learner, dict):
+            self.learner = LearnerConfig.from_dict(self.learner)
+        choices = {
+            "mode": ("learn", "evaluate"),
+            "steering_reference": ("none", "feedforward"),
+            "throttle": ("speed_controller", "learned"),
+        }
+        for name, valid in choices.items():
+            if getattr(self, name) not in valid:
+                raise ValueError(f"{name}={getattr(self, name)!r}: must be one of {valid}")
+        for name in ("steering_range", "max_steering", "acceleration_range", "wheelbase"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}={v!r}: must be a finite number > 0")
+        if not self.min_acceleration <= 0.0 <= self.max_acceleration:
+            raise ValueError("need min_acceleration <= 0 <= max_acceleration")
+        FeatureMap(self.features)  # validates the names
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ControllerConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown controller parameter(s): {', '.join(unknown)}")
+        return cls(**data)
+
+
+class ControllerCore:
+    """Observation in, command out; owns the learner."""
+
+    def __init__(self, config: ControllerConfig, learner: IBRLLearner | None = None):
+        self.cfg = config
+        self.features = FeatureMap(config.features)
+        lo, hi = self.action_box()
+        if learner is None:
+            state_lo, state_hi = self.features.nominal_ranges()
+            learner = IBRLLearner(
+                len(self.features), lo, hi, config.learner, state_lo, state_hi, seed=config.seed
+            )
+        elif learner.state_dim != len(self.features) or learner.action_dim != len(lo):
+            raise ValueError(
+                f"learner has state/action dims {learner.state_dim}/{learner.action_dim}, "
+                f"the configuration needs {len(self.features)}/{len(lo)}"
+            )
+        self.learner = learner
+        self.last_state: np.ndarray | None = None
+        self.last_action: np.ndarray | None = None
+        self.last_command = (0.0, 0.0)
+
+    def action_box(self) -> tuple[np.ndarray, np.ndarray]:
+        half = [self.cfg.steering_range]
+        if self.cfg.throttle == "learned":
+            half.append(self.cfg.acceleration_range)
+        half = np.array(half)
+        return -half, half
+
+    @property
+    def learning(self) -> bool:
+        return self.cfg.mode == "learn"
+
+    # ---- one control step ----------------------------------------------------------------
+    def begin_trial(self) -> None:
+        self.learner.begin_episode()
+        self.last_action = None
+
+    def step(
+        self, obs, reward: float = 0.0, terminal: bool = False, truncated: bool = False
+    ) -> tuple[float, float]:
+        """Command for `obs`. `reward` is r_{t-1} (ignored on a trial's first step); a
+        terminal state (off road: terminal; time limit: terminal and truncated) gives the
+        learner its last update and answers with the safe command."""
+        state = self.features(obs)
+        if not np.all(np.isfinite(state)):
+            raise ValueError(f"non-finite state features {dict(zip(self.features.names, state))}")
+        self.last_state = state
+        if terminal:
+            if self.learning:
+                self.learner.step(state, reward, terminal=not truncated, truncated=truncated)
+            self.last_action = None
+            return self.safe_command()
+        if self.learning:
+            action = self.learner.step(state, reward)
+        else:
+            action = self.learner.act(state, greedy=True, previous_action=self.last_action)
+        self.last_action = action
+        command = self.command_from_action(obs, action)
+        self.last_command = command
+        return command
+
+    def command_from_action(self, obs, action: np.ndarray) -> tuple[float, float]:
+        cfg = self.cfg
+        steering = float(action[0])
+        if cfg.steering_reference == "feedforward":
+            steering += self.feedforward(obs)
+        if cfg.throttle == "learned":
+            acceleration = float(action[1])
+        else:
+            acceleration = cfg.speed_gain * (obs.target_speed - obs.speed)
+        return self.clamp(steering, acceleration)
+
+    def feedforward(self, obs) -> float:
+        """Tyre angle that holds the curve: asin(W kappa) (Section 3)."""
+        i = self.cfg.feedforward_preview
+        kappa = obs.curvature if i < 0 else obs.preview_curvature[i]
+        return math.asin(max(-1.0, min(1.0, self.cfg.wheelbase * kappa)))
+
+    def clamp(self, steering: float, acceleration: float) -> tuple[float, float]:
+        """Published commands are always finite and within the configured limits."""
+        if not (math.isfinite(steering) and math.isfinite(acceleration)):
+            return self.safe_command()
+        cfg = self.cfg
+        steering = min(max(steering, -cfg.max_steering), cfg.max_steering)
+        acceleration = min(max(acceleration, cfg.min_acceleration), cfg.max_acceleration)
+        return steering, acceleration
+
+    @staticmethod
+    def safe_command() -> tuple[float, float]:
+        """Fallback when input is missing, stale or bad: steer straight, coast."""
+        return 0.0, 0.0

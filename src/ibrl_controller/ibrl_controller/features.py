@@ -1,0 +1,82 @@
+"""State features: the simulator's Observation -> the learner's state vector s_t.
+
+Each feature is a named function of one Observation with a unit and a nominal range (used to
+seed the learner's input scaling, Section 1.4, before running statistics take over). Which
+features the controller uses is configuration (`features` in config/ibrl_controller.yaml).
+
+The curvature preview matters: at 35 m/s a curve 20 m ahead arrives in 0.6 s, and a learner
+that only sees the curvature under the car reacts late (calibration failure mode 4-5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Feature:
+    name: str
+    unit: str
+    nominal_range: tuple[float, float]  # typical values, for the initial input scaling
+    doc: str
+    fn: Callable
+
+
+def _preview(i: int) -> Callable:
+    def fn(obs) -> float:
+        return obs.preview_curvature[i]
+
+    return fn
+
+
+FEATURES: dict[str, Feature] = {
+    f.name: f
+    for f in [
+        Feature("lateral_offset", "m", (-2.0, 2.0), "y, left of the lane centre positive",
+                lambda o: o.lateral_offset),
+        Feature("heading_error", "rad", (-0.1, 0.1), "vehicle heading minus lane heading",
+                lambda o: o.heading_error),
+        Feature("curvature", "1/m", (-0.02, 0.02), "centreline curvature under the car",
+                lambda o: o.curvature),
+        *[
+            Feature(f"preview_curvature_{i}", "1/m", (-0.02, 0.02),
+                    f"curvature at the {i}-th preview distance ahead", _preview(i))
+            for i in range(8)
+        ],
+        Feature("speed", "m/s", (15.0, 45.0), "longitudinal speed", lambda o: o.speed),
+        Feature("speed_error", "m/s", (-5.0, 5.0), "speed minus target speed",
+                lambda o: o.speed - o.target_speed),
+        Feature("yaw_rate", "rad/s", (-0.5, 0.5), "yaw rate", lambda o: o.yaw_rate),
+        Feature("lateral_velocity", "m/s", (-1.0, 1.0), "body-frame lateral velocity",
+                lambda o: o.lateral_velocity),
+        Feature("steering_angle", "rad", (-0.1, 0.1), "actual road-wheel angle (actuator lag)",
+                lambda o: o.steering_angle),
+    ]
+}  # fmt: skip
+
+
+class FeatureMap:
+    """The configured features, in order: obs -> np.ndarray of float64."""
+
+    def __init__(self, names: Sequence[str]):
+        unknown = [n for n in names if n not in FEATURES]
+        if unknown:
+            raise ValueError(f"unknown feature(s) {unknown}; valid: {', '.join(FEATURES)}")
+        if not names:
+            raise ValueError("features: at least one feature is needed")
+        self.names = tuple(names)
+        self._fns = [FEATURES[n].fn for n in names]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __call__(self, obs) -> np.ndarray:
+        return np.array([fn(obs) for fn in self._fns], dtype=np.float64)
+
+    def nominal_ranges(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.array([FEATURES[n].nominal_range[0] for n in self.names])
+        hi = np.array([FEATURES[n].nominal_range[1] for n in self.names])
+        return lo, hi

@@ -1,0 +1,31 @@
+"""ROS-free instance-based RL learner (Forbes & Andre, "Representations for Learning Control
+Policies", Section 1).
+
+Public API:
+    LearnerConfig, ConfigError          typed hyper-parameters (config.py)
+    IBRLLearner                          DoIBRLStep agent: step / begin_episode / act / save / load
+    QFunction, InstanceView              the instance-based Q (agent.q): planner-facing API
+    IBRLAgent                            Gymnasium adapter: from_env / train / evaluate
+    save_learner, load_learner, CheckpointError
+"""
+
+from .checkpoint import CheckpointError, load_learner, save_learner
+from .config import ConfigError, LearnerConfig
+from .gym_agent import IBRLAgent
+from .ibrl import IBRLLearner, LearnerStats
+from .qfunction import InstanceView, QFunction
+from .schedules import Schedule
+
+__all__ = [
+    "CheckpointError",
+    "ConfigError",
+    "IBRLAgent",
+    "IBRLLearner",
+    "InstanceView",
+    "LearnerConfig",
+    "LearnerStats",
+    "QFunction",
+    "Schedule",
+    "load_learner",
+    "save_learner",
+]

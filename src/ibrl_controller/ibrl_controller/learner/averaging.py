@@ -1,0 +1,222 @@
+"""Bounded memory size (Section 1.3): instance averaging by score, or FIFO / LRU removal.
+
+score_i = |Q_i - Q^{-i}(x_i)| + (1/K) sum_{j in N(i)} |Q(x_j) - Q^{-i}(x_j)|
+
+Q^{-i} is the kernel estimate without instance i. For a neighbour j,
+Q(x_j) - Q^{-i}(x_j) = w_ji (Q_i - Q(x_j)) / (W_j - w_ji), with W_j the total weight at x_j.
+Q(x_j) is evaluated over the local set N(i) + {i} (the K neighbours of i), so one score costs one
+neighbour query plus a (K+1)^2 weight matrix: "in the time it takes for a Q evaluation".
+
+Scores are maintained incrementally: an instance is marked *dirty* when its value or its
+neighbourhood changes; a bounded batch of dirty instances is re-scored per step, and a lazy
+min-heap with version stamps yields the lowest score (stale/dirty tops are re-scored on the spot).
+The lowest-score instance is merged with its nearest neighbour at their midpoint with the mean
+value ("instance averaging").
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections import deque
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .kernel import regress
+
+if TYPE_CHECKING:
+    from .qfunction import QFunction
+
+
+class SizeBound:
+    """Keeps memory.count <= max_instances with the configured policy."""
+
+    def __init__(self, q: QFunction, policy: str, max_instances: int, score_batch: int) -> None:
+        self.q = q
+        self.policy = policy
+        self.max_instances = int(max_instances)
+        self.score_batch = int(score_batch)
+        self.heap: list[tuple[float, int, int]] = []  # (score, version, slot)
+        self.dirty_queue: deque[int] = deque()
+        self.fifo: deque[tuple[int, int]] = deque()  # (slot, birth)
+        self.merges = 0
+        self.removals = 0
+
+    # ------------------------------------------------------------------ notifications
+    def on_added(self, slots: np.ndarray) -> None:
+        mem = self.q.memory
+        if self.policy == "fifo":
+            self.fifo.extend(zip(slots.tolist(), mem.birth[slots].tolist()))
+        elif self.policy == "average":
+            self.dirty_queue.extend(slots.tolist())  # memory.add set dirty=True
+
+    def mark_dirty(self, slots: np.ndarray) -> None:
+        if self.policy != "average":
+            return
+        mem = self.q.memory
+        slots = slots[slots >= 0]
+        new = np.unique(slots[mem.alive[slots] & ~mem.dirty[slots]])
+        mem.dirty[new] = True
+        self.dirty_queue.extend(new.tolist())
+
+    # ------------------------------------------------------------------ per step
+    def maintain(self) -> None:
+        """Re-score a bounded batch of dirty instances (called once per control step)."""
+        if self.policy != "average" or not self.dirty_queue:
+            return
+        if self.q.memory.count < 0.9 * self.max_instances:  # scores matter near the bound only
+            return
+        mem = self.q.memory
+        batch = []
+        while self.dirty_queue and len(batch) < self.score_batch:
+            s = self.dirty_queue.popleft()
+            if mem.alive[s] and mem.dirty[s]:
+                batch.append(s)
+        if batch:
+            self._rescore(np.array(batch, np.int64))
+
+    def enforce(self) -> int:
+        """Shrink to max_instances; returns how many instances were merged or removed."""
+        n = 0
+        while self.q.memory.count > self.max_instances:
+            if self.policy == "average":
+                self._average_one()
+            else:
+                self.q.remove_instances(np.array([self._victim()], np.int64))
+                self.removals += 1
+            n += 1
+        return n
+
+    # ------------------------------------------------------------------ scores
+    def scores(self, slots: np.ndarray) -> np.ndarray:
+        """Score of each slot (vectorised over the batch)."""
+        q, mem = self.q, self.q.memory
+        k = q.cfg.k_neighbours
+        ids, d2 = q.index.query(mem.z[slots], k + 1, q.cfg.tau_k)
+        self_hit = ids == slots[:, None]
+        ids = np.where(self_hit, -1, ids)
+        d2 = np.where(self_hit, np.inf, d2)
+        v = q.mean_values(ids)
+        vi = q.mean_values(slots)
+        q_minus, _ = regress(d2, v, q.cfg.prior_q, q.cfg.prior_weight)
+        term1 = np.abs(vi - q_minus)
+        # local set: i (column 0) and its neighbours; pairwise weights among them
+        loc = np.concatenate([slots[:, None], ids], axis=1)
+        zl = mem.z[np.maximum(loc, 0)]
+        sq = np.einsum("mad,mad->ma", zl, zl)
+        dd = sq[:, :, None] + sq[:, None, :] - 2.0 * (zl @ zl.transpose(0, 2, 1))
+        valid = loc >= 0
+        w = np.exp(-np.maximum(dd, 0.0))
+        w *= (dd <= q.cfg.tau_k**2) & valid[:, :, None] & valid[:, None, :]
+        vl = np.where(valid, np.concatenate([vi[:, None], v], axis=1), 0.0)
+        wj_tot = w.sum(axis=2) + q.cfg.prior_weight  # W_j over the local set
+        wj_tot = np.where(wj_tot > 0, wj_tot, 1.0)  # rows of missing neighbours
+        qj = (np.einsum("mab,mb->ma", w, vl) + q.cfg.prior_weight * q.cfg.prior_q) / wj_tot
+        wji = w[:, 1:, 0]  # weight of i at each neighbour j
+        term2_j = wji * np.abs(vi[:, None] - qj[:, 1:]) / (wj_tot[:, 1:] - wji)
+        kcount = np.maximum(valid[:, 1:].sum(axis=1), 1)
+        term2 = np.where(valid[:, 1:], term2_j, 0.0).sum(axis=1) / kcount
+        return term1 + term2
+
+    def _rescore(self, slots: np.ndarray) -> None:
+        mem = self.q.memory
+        sc = self.scores(slots)
+        mem.score[slots] = sc
+        mem.score_version[slots] += 1
+        mem.dirty[slots] = False
+        for s, v, ver in zip(slots.tolist(), sc.tolist(), mem.score_version[slots].tolist()):
+            heapq.heappush(self.heap, (v, ver, s))
+        if len(self.heap) > 4 * mem.count + 1024:
+            self._compact_heap()
+
+    def _compact_heap(self) -> None:
+        mem = self.q.memory
+        ids = mem.alive_ids()
+        ids = ids[np.isfinite(mem.score[ids])]
+        self.heap = list(
+            zip(mem.score[ids].tolist(), mem.score_version[ids].tolist(), ids.tolist())
+        )
+        heapq.heapify(self.heap)
+
+    def lowest(self) -> int:
+        """Slot with the lowest (fresh) score; dirty tops are re-scored first (bounded)."""
+        mem = self.q.memory
+        for _ in range(4):  # rounds of re-scoring stale tops
+            stale = []
+            while self.heap and len(stale) < self.score_batch:
+                _, ver, s = self.heap[0]
+                if not mem.alive[s] or ver != mem.score_version[s]:
+                    heapq.heappop(self.heap)  # obsolete entry
+                elif mem.dirty[s]:
+                    heapq.heappop(self.heap)
+                    stale.append(s)
+                else:
+                    break
+            if not stale:
+                break
+            self._rescore(np.array(stale, np.int64))
+        while self.heap:
+            _, ver, s = self.heap[0]
+            if mem.alive[s] and ver == mem.score_version[s]:
+                return s
+            heapq.heappop(self.heap)
+        # nothing scored yet (e.g. all new): score a batch of alive instances now
+        ids = mem.alive_ids()
+        self._rescore(
+            ids[mem.dirty[ids]][: max(self.score_batch, 1)]
+            if mem.dirty[ids].any()
+            else ids[: self.score_batch]
+        )
+        return self.heap[0][2]
+
+    # ------------------------------------------------------------------ operations
+    def _average_one(self) -> None:
+        q, mem = self.q, self.q.memory
+        i = self.lowest()
+        ids, _ = q.index.query(mem.z[i][None], 2, np.inf)
+        j = int(ids[0, 1]) if ids[0, 0] == i else int(ids[0, 0])
+        if j < 0:
+            raise RuntimeError("averaging needs two instances")
+        self._merge(i, j)
+
+    def _merge(self, i: int, j: int) -> int:
+        """Replace instances i and j by one at their midpoint with the mean value."""
+        q, mem = self.q, self.q.memory
+        pair = np.array([i, j], np.int64)
+        x_new = mem.x[pair].mean(axis=0, keepdims=True)
+        q_new = mem.q[:, pair].mean(axis=1, keepdims=True)
+        visits = mem.visits[pair].sum(keepdims=True)
+        last = int(mem.last_used[pair].max())
+        q.remove_instances(pair)
+        slot = q.add_instances(x_new, q_new, visits=visits, stamp=last, enforce=False)
+        self.merges += 1
+        return int(slot[0])
+
+    def _victim(self) -> int:
+        mem = self.q.memory
+        if self.policy == "fifo":
+            while self.fifo:
+                s, b = self.fifo.popleft()
+                if mem.alive[s] and mem.birth[s] == b:
+                    return s
+            raise RuntimeError("FIFO queue empty")
+        ids = mem.alive_ids()  # LRU: least recently a neighbour in an update
+        return int(ids[np.argmin(mem.last_used[ids])])
+
+    # ------------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict:
+        h = np.array(self.heap, dtype=float).reshape(-1, 3)
+        f = np.array(list(self.fifo), dtype=np.int64).reshape(-1, 2)
+        return {
+            "heap": h,
+            "dirty_queue": np.array(self.dirty_queue, np.int64),
+            "fifo": f,
+            "merges": self.merges,
+            "removals": self.removals,
+        }
+
+    def load_state_dict(self, s: dict) -> None:
+        self.heap = [(float(a), int(b), int(c)) for a, b, c in np.asarray(s["heap"])]
+        self.dirty_queue = deque(int(v) for v in s["dirty_queue"])
+        self.fifo = deque((int(a), int(b)) for a, b in np.asarray(s["fifo"]))
+        self.merges, self.removals = int(s["merges"]), int(s["removals"])

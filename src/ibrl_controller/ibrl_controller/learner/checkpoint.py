@@ -1,0 +1,215 @@
+"""Save / load the whole learner to one versioned .npz file, atomically.
+
+Contents: instances (all used slots, so slot order and ties are preserved), the kd-tree snapshot,
+Sigma (committed and pending), the input scaling, averaging bookkeeping, schedules' counters and
+the numpy Generator state; plus JSON metadata (format version, config, problem spec). Writing
+goes to a temporary file in the same directory, is fsync'ed and then os.replace'd over the
+target, so a crash mid-save never destroys the previous file. A corrupt, truncated or
+incompatible file raises CheckpointError (a ValueError) naming the file and the reason.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .config import ConfigError, LearnerConfig
+
+if TYPE_CHECKING:
+    from .ibrl import IBRLLearner
+
+FORMAT = "ibrl-learner"
+FORMAT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """The checkpoint file cannot be used (message: file and reason)."""
+
+
+def _flatten(prefix: str, d: dict, out: dict, meta: dict) -> None:
+    for k, v in d.items():
+        key = f"{prefix}/{k}"
+        if isinstance(v, np.ndarray):
+            out[key] = v
+        elif isinstance(v, bool | int | float | str) or v is None:
+            meta[key] = v
+        else:
+            out[key] = np.asarray(v)
+
+
+def _collect(prefix: str, arrays: dict, meta: dict) -> dict:
+    p = prefix + "/"
+    d = {k[len(p) :]: v for k, v in arrays.items() if k.startswith(p)}
+    d.update({k[len(p) :]: v for k, v in meta.items() if k.startswith(p)})
+    return d
+
+
+def save_learner(agent: IBRLLearner, path: str | Path) -> None:
+    path = Path(path)
+    q = agent.q
+    arrays: dict[str, np.ndarray] = {}
+    values: dict = {}
+    _flatten("memory", q.memory.state_dict(), arrays, values)
+    _flatten("index", q.index.state_dict(), arrays, values)
+    _flatten("scaler", q.scaler.state_dict(), arrays, values)
+    _flatten("metric", q.metric.state_dict(), arrays, values)
+    _flatten("size_bound", q.size_bound.state_dict(), arrays, values)
+    prev = agent._prev
+    st = agent.stats
+    meta = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "config": agent.cfg.to_dict(),
+        "spec": {
+            "state_dim": q.state_dim,
+            "action_low": q.action_low.tolist(),
+            "action_high": q.action_high.tolist(),
+            "scaling_mode": q.scaler.mode,
+        },
+        "agent": {
+            "t": agent.t,
+            "episode": agent.episode,
+            "rng": agent.rng.bit_generator.state,
+            "rng_kind": type(agent.rng.bit_generator).__name__,
+            "prev_table": None if prev is None else prev.table,
+            "has_prev": prev is not None,
+            "has_prev_action": agent._prev_action is not None,
+            "stats": {
+                k: getattr(st, k)
+                for k in (
+                    "steps",
+                    "episodes",
+                    "updates",
+                    "stored",
+                    "explored",
+                    "last_td_error",
+                    "mean_abs_td_error",
+                )
+            },
+        },
+        "q": {
+            "stamp": q.stamp,
+            "alpha": q.alpha,
+            "value_version": q.value_version,
+            "structure_version": q.structure_version,
+            "backup_parity": q._backup_parity,
+        },
+        "values": values,
+    }
+    if prev is not None:
+        arrays["agent/prev_x"] = prev.x
+    if agent._prev_action is not None:
+        arrays["agent/prev_action"] = agent._prev_action
+    arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    try:  # make the rename durable
+        dfd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dfd)
+        finally:
+            os.close(dfd)
+    except OSError:
+        pass
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def load_learner(path: str | Path) -> IBRLLearner:
+    from .ibrl import IBRLLearner, _Previous
+
+    path = Path(path)
+
+    def fail(reason: str) -> CheckpointError:
+        return CheckpointError(f"checkpoint {path}: {reason}")
+
+    if not path.is_file():
+        raise fail("no such file")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise fail(f"not a readable .npz archive (corrupt or truncated): {exc}") from None
+    if "meta" not in arrays:
+        raise fail("missing metadata (not an IBRL learner checkpoint)")
+    try:
+        meta = json.loads(str(arrays.pop("meta")))
+    except (json.JSONDecodeError, TypeError) as exc:
+        raise fail(f"metadata is not valid JSON: {exc}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise fail("not an IBRL learner checkpoint (format field)")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise fail(
+            f"format version {meta.get('format_version')!r} is not supported "
+            f"(this code reads version {FORMAT_VERSION})"
+        )
+    try:
+        cfg = LearnerConfig.from_dict(meta["config"])
+        spec, ag = meta["spec"], meta["agent"]
+        agent = IBRLLearner(
+            int(spec["state_dim"]), spec["action_low"], spec["action_high"], cfg, seed=0
+        )
+        q = agent.q
+        values = meta["values"]
+        q.scaler.mode = spec["scaling_mode"]
+        q.memory.load_state_dict(_collect("memory", arrays, values))
+        q.scaler.load_state_dict(_collect("scaler", arrays, values))
+        q.metric.load_state_dict(_collect("metric", arrays, values))
+        q.index.load_state_dict(_collect("index", arrays, values))
+        q.size_bound.load_state_dict(_collect("size_bound", arrays, values))
+        qm = meta["q"]
+        q.stamp, q.alpha = int(qm["stamp"]), float(qm["alpha"])
+        q.value_version, q.structure_version = (
+            int(qm["value_version"]),
+            int(qm["structure_version"]) + 1,
+        )  # cached neighbour sets are recomputed (exactly)
+        q._backup_parity = int(qm["backup_parity"])
+        agent.t, agent.episode = int(ag["t"]), int(ag["episode"])
+        bg = getattr(np.random, ag["rng_kind"])()
+        bg.state = ag["rng"]
+        agent.rng = np.random.Generator(bg)
+        for k, v in ag["stats"].items():
+            setattr(agent.stats, k, v)
+        if ag["has_prev"]:
+            x = arrays["agent/prev_x"]
+            agent._prev = _Previous(x, ag["prev_table"], np.zeros(0, np.int64), np.zeros(0), -1)
+        if ag["has_prev_action"]:
+            agent._prev_action = arrays["agent/prev_action"]
+        q.check_consistency()
+    except CheckpointError:
+        raise
+    except (
+        ConfigError,
+        KeyError,
+        ValueError,
+        TypeError,
+        IndexError,
+        AssertionError,
+        AttributeError,
+    ) as exc:
+        raise fail(f"incompatible or inconsistent contents: {type(exc).__name__}: {exc}") from None
+    return agent

@@ -1,0 +1,247 @@
+"""The learning agent: DoIBRLStep of Figure 1 (Forbes & Andre, Section 1.1).
+
+    step(s_t, r_{t-1}) -> a_t
+      (1) a_t = argsup_a Q(s_t, a) w.p. 1 - epsilon(t), else a random action
+      (2) ObservedValue = r_{t-1} + gamma Q(s_t, a_t)           (r_{t-1} if s_t is terminal)
+      (3) E = ObservedValue - Q(s_{t-1}, a_{t-1})               (sign as in Eq. 2)
+      (5-6) Q_i += alpha(t) E w_i / sum_j w_j  for the neighbours of (s_{t-1}, a_{t-1})
+      (7) store (s_{t-1}, a_{t-1}) with Q = ObservedValue, if the density / error gates pass
+      (8) keep (s_t, a_t) and its neighbours for the next step
+
+Double estimator (``value_estimator: double``): two value tables on the same instances; each
+step a coin picks table X, which selects a_t (argsup Q_X) and is updated, while the other table
+evaluates Q(s_t, a_t) in the target (van Hasselt's double Q-learning; 'clipped' evaluates with
+min(Q_A, Q_B) instead). This removes the maximisation bias that the argsup over a noisy kernel
+estimate amplifies (calibration failure mode 2). Acting greedily uses the mean of the tables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import LearnerConfig
+from .qfunction import QFunction, check_array, check_scalar
+from .schedules import Schedule
+
+
+@dataclass
+class _Previous:
+    """What step (8) keeps: the last state-action, its table and its neighbours."""
+
+    x: np.ndarray
+    table: int | None
+    ids: np.ndarray
+    d2: np.ndarray
+    structure_version: int
+
+
+@dataclass
+class LearnerStats:
+    steps: int = 0
+    episodes: int = 0
+    updates: int = 0
+    stored: int = 0
+    explored: int = 0
+    last_td_error: float = 0.0
+    mean_abs_td_error: float = 0.0  # exponential moving average (0.01)
+    extra: dict = field(default_factory=dict)
+
+
+class IBRLLearner:
+    """Instance-based RL learner (no ROS). Raw states/actions in the environment's units."""
+
+    def __init__(
+        self,
+        state_dim: int,
+        action_low,
+        action_high,
+        config: LearnerConfig | dict | None = None,
+        state_low=None,
+        state_high=None,
+        seed: int | np.random.Generator = 0,
+    ) -> None:
+        if isinstance(config, dict) or config is None:
+            config = LearnerConfig.from_dict(config or {})
+        self.cfg = config
+        self.q = QFunction(state_dim, action_low, action_high, config, state_low, state_high)
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.alpha_schedule = Schedule.from_config(config, "alpha")
+        self.epsilon_schedule = Schedule.from_config(config, "epsilon")
+        self.t = 0  # control steps taken (learning)
+        self.episode = 0  # episodes begun
+        self.stats = LearnerStats()
+        self._prev: _Previous | None = None
+        self._prev_action: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ schedules
+    @property
+    def alpha(self) -> float:
+        return self.alpha_schedule.value(self.t, self.episode)
+
+    @property
+    def epsilon(self) -> float:
+        return self.epsilon_schedule.value(self.t, self.episode)
+
+    @property
+    def state_dim(self) -> int:
+        return self.q.state_dim
+
+    @property
+    def action_dim(self) -> int:
+        return self.q.action_dim
+
+    # ------------------------------------------------------------------ episodes
+    def begin_episode(self) -> None:
+        """Forget the previous state-action (no bootstrap across episodes)."""
+        self._prev = None
+        self._prev_action = None
+        self.episode += 1
+        self.stats.episodes = self.episode
+
+    def step(
+        self, state, reward: float = 0.0, terminal: bool = False, truncated: bool = False
+    ) -> np.ndarray | None:
+        """DoIBRLStep(s_t, r_{t-1}, t). ``reward`` is the reward of the previous action (ignored
+        on an episode's first call). terminal: s_t ends the episode (target = r, no bootstrap);
+        truncated: the episode is cut (time limit): bootstrap, then end. Both return None and
+        the next call starts a new episode. Raises ValueError, before any change, on bad input.
+        """
+        state = check_array("state", state, (self.state_dim,)).reshape(self.state_dim)
+        reward = check_scalar("reward", reward)
+        q = self.q
+        q.alpha = self.alpha
+        q.stamp = self.t
+        if q.scaler.observe(state):  # running scale frozen now: re-index every instance
+            q.reindex()
+        if terminal:
+            if self._prev is not None:
+                self._learn(reward)
+            self._end_episode()
+            return None
+        table, other = self._pick_tables()
+        explore = self.rng.random() < self.epsilon and not truncated
+        action, cand = self._policy(state, table, explore)
+        x = np.concatenate([state, action])
+        if cand is not None:  # exact neighbours of (s_t, a_t) from the beam's candidate set
+            ids, d2 = q.search.neighbours_at(cand, action)
+        else:
+            ids, d2 = q.index.query(q.to_z(x[None]), self.cfg.k_neighbours, self.cfg.tau_k)
+        version = q.structure_version  # the neighbour set is valid until the next change
+        q_next = float(q.regress_at(ids, d2, other)[0][0])
+        if self._prev is not None:
+            self._learn(reward + self.cfg.gamma * q_next)
+        self.t += 1
+        self.stats.steps = self.t
+        self.stats.explored += int(explore)
+        if truncated:
+            self._end_episode()
+            return None
+        self._prev = _Previous(x, table, ids[0], d2[0], version)
+        self._prev_action = action
+        return action
+
+    def _end_episode(self) -> None:
+        self._prev = None
+        self._prev_action = None
+
+    def _pick_tables(self) -> tuple[int | None, int | str | None]:
+        """(table updated and used to select a_t, table evaluating the target)."""
+        if self.q.n_tables == 1:
+            return None, None
+        x = int(self.rng.integers(2))
+        return x, (1 - x) if self.cfg.value_estimator == "double" else "min"
+
+    def _policy(self, state: np.ndarray, table, explore: bool):
+        """Figure 1 step (1): epsilon(t)-greedy around the beam-search argsup. Returns the
+        action and the beam's candidate set (None for a uniform random action)."""
+        q, cfg = self.q, self.cfg
+        if explore and cfg.exploration_noise == "uniform":
+            return self.rng.uniform(q.action_low, q.action_high), None
+        cand = q.search.candidates(state)
+        action = q.search.argsup(state, table, self._prev_action, cand)
+        if explore:
+            half = 0.5 * (q.action_high - q.action_low)
+            noise = self.rng.normal(0.0, cfg.exploration_sigma, q.action_dim) * half
+            action = np.clip(action + noise, q.action_low, q.action_high)
+        return action, cand
+
+    def _learn(self, target: float) -> None:
+        """Steps (3)-(7) for the kept state-action; the size bound and metric upkeep."""
+        q, cfg, prev = self.q, self.cfg, self._prev
+        ids, d2 = prev.ids, prev.d2
+        if prev.structure_version != q.structure_version:  # instances changed: ask again
+            ids, d2 = q.index.query(q.to_z(prev.x[None]), cfg.k_neighbours, cfg.tau_k)
+            ids, d2 = ids[0], d2[0]
+        err, _ = q.td_update_at(prev.x, ids, d2, target, self.alpha, prev.table, learn_metric=True)
+        st = self.stats
+        st.updates += 1
+        st.last_td_error = err
+        st.mean_abs_td_error += 0.01 * (abs(err) - st.mean_abs_td_error)
+        # (7) store only where no instance lies within tau_d, and (optionally) where the
+        # example could not be predicted within store_error_threshold (Section 1.3)
+        far = not np.isfinite(d2[0]) or d2[0] > cfg.tau_d**2
+        if far and (cfg.store_error_threshold == 0.0 or abs(err) > cfg.store_error_threshold):
+            q.add_instances(prev.x[None], np.array([target]), stamp=self.t)
+            st.stored += 1
+        q.size_bound.maintain()
+        if q.metric.maybe_commit():
+            q.reindex()
+
+    # ------------------------------------------------------------------ evaluation
+    def act(self, state, greedy: bool = True, previous_action=None) -> np.ndarray:
+        """Evaluate mode: the policy's action, no learning and no memory change. greedy=False
+        adds epsilon(t)-exploration (uses the agent's RNG)."""
+        state = check_array("state", state, (self.state_dim,)).reshape(self.state_dim)
+        prev = None
+        if previous_action is not None:
+            prev = check_array("previous_action", previous_action, (self.action_dim,))
+        if not greedy and self.rng.random() < self.epsilon:
+            return self._explore_action(state, prev)
+        return self.q.search.argsup(state, None, prev)
+
+    def _explore_action(self, state, prev) -> np.ndarray:
+        q = self.q
+        if self.cfg.exploration_noise == "uniform":
+            return self.rng.uniform(q.action_low, q.action_high)
+        half = 0.5 * (q.action_high - q.action_low)
+        a = q.search.argsup(state, None, prev)
+        noise = self.rng.normal(0.0, self.cfg.exploration_sigma, q.action_dim) * half
+        return np.clip(a + noise, q.action_low, q.action_high)
+
+    def summary(self) -> dict:
+        """Counters for logging (LearnerStats message, dashboards)."""
+        q = self.q
+        inst = q.instances()
+        vals = inst.q
+        return {
+            "steps": self.t,
+            "episodes": self.episode,
+            "instances": q.count,
+            "stored": self.stats.stored,
+            "updates": self.stats.updates,
+            "explored": self.stats.explored,
+            "merges": q.size_bound.merges,
+            "removals": q.size_bound.removals,
+            "rebuilds": q.index.rebuilds,
+            "alpha": self.alpha,
+            "epsilon": self.epsilon,
+            "mean_abs_td_error": self.stats.mean_abs_td_error,
+            "q_mean": float(vals.mean()) if len(vals) else float("nan"),
+            "q_max": float(vals.max()) if len(vals) else float("nan"),
+            "sigma_diag": np.diag(q.metric.sigma).tolist(),
+        }
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | Path) -> None:
+        from .checkpoint import save_learner
+
+        save_learner(self, path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> IBRLLearner:
+        from .checkpoint import load_learner
+
+        return load_learner(path)

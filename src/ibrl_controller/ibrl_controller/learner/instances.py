@@ -1,0 +1,140 @@
+"""The instance memory (Section 1.1): stored state-action vectors x_i with values Q_i.
+
+Preallocated numpy arrays indexed by *slot*; the capacity grows by doubling up to
+``max_capacity``. Removed instances free their slot (reused later). ``z`` caches the whitened
+coordinates L . scale(x) that the kd-tree indexes. ``q`` holds one row per value table (two for
+the double estimator, on the same instances). The score/dirty arrays are the averaging
+bookkeeping of Section 1.3 (see averaging.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_FIELDS_2D = ("x", "z")
+_FIELDS_1D = {
+    "visits": np.float64,  # accumulated credit n_i = sum of w_i / sum_j w_j
+    "birth": np.int64,  # insertion stamp (FIFO)
+    "last_used": np.int64,  # last step it was a neighbour in an update (LRU)
+    "alive": np.bool_,
+    "score": np.float64,  # averaging score (Section 1.3)
+    "score_version": np.int64,
+    "dirty": np.bool_,  # score needs recomputing
+}
+
+
+class InstanceMemory:
+    def __init__(self, dim: int, n_tables: int, capacity: int, max_capacity: int) -> None:
+        self.dim, self.n_tables = dim, n_tables
+        self.max_capacity = int(max_capacity)
+        cap = max(1, min(int(capacity), self.max_capacity))
+        self.x = np.zeros((cap, dim))
+        self.z = np.zeros((cap, dim))
+        self.q = np.zeros((n_tables, cap))
+        for name, dt in _FIELDS_1D.items():
+            setattr(self, name, np.zeros(cap, dtype=dt))
+        self.high = 0  # slots [0, high) have been used at least once
+        self.free: list[int] = []
+        self.count = 0
+        self.next_birth = 0
+
+    @property
+    def capacity(self) -> int:
+        return len(self.alive)
+
+    def alive_ids(self) -> np.ndarray:
+        return np.flatnonzero(self.alive[: self.high])
+
+    def reserve(self, n: int) -> None:
+        """Make room for n more instances (doubling), before any state is touched."""
+        need = self.high + max(0, n - len(self.free))
+        if need <= self.capacity:
+            return
+        if need > self.max_capacity:
+            raise MemoryError(f"instance memory full ({self.max_capacity} slots)")
+        new_cap = self.capacity
+        while new_cap < need:
+            new_cap = min(2 * new_cap, self.max_capacity)
+        self._resize(new_cap)
+
+    def _resize(self, cap: int) -> None:
+        def grown(a: np.ndarray, axis: int) -> np.ndarray:
+            shape = list(a.shape)
+            shape[axis] = cap
+            b = np.zeros(shape, dtype=a.dtype)
+            sl = [slice(None)] * a.ndim
+            sl[axis] = slice(0, a.shape[axis])
+            b[tuple(sl)] = a
+            return b
+
+        for name in _FIELDS_2D:
+            setattr(self, name, grown(getattr(self, name), 0))
+        self.q = grown(self.q, 1)
+        for name in _FIELDS_1D:
+            setattr(self, name, grown(getattr(self, name), 0))
+
+    def add(
+        self, x: np.ndarray, z: np.ndarray, q: np.ndarray, visits: np.ndarray, stamp: int
+    ) -> np.ndarray:
+        """Store m instances (rows of x, z; q is (n_tables, m)); returns their slots."""
+        m = len(x)
+        self.reserve(m)
+        n_free = min(m, len(self.free))
+        slots = [self.free.pop() for _ in range(n_free)]
+        slots = np.array(slots + list(range(self.high, self.high + m - n_free)), dtype=np.int64)
+        self.high += m - n_free
+        self.x[slots], self.z[slots] = x, z
+        self.q[:, slots] = q
+        self.visits[slots] = visits
+        self.birth[slots] = np.arange(self.next_birth, self.next_birth + m)
+        self.next_birth += m
+        self.last_used[slots] = stamp
+        self.alive[slots] = True
+        self.score[slots], self.dirty[slots] = np.inf, True
+        self.score_version[slots] += 1
+        self.count += m
+        return slots
+
+    def remove(self, slots: np.ndarray) -> None:
+        slots = np.asarray(slots, dtype=np.int64)
+        if not np.all(self.alive[slots]) or len(np.unique(slots)) != len(slots):
+            raise ValueError("remove: slot is not an alive instance (or repeated)")
+        self.alive[slots] = False
+        self.dirty[slots] = False
+        self.score_version[slots] += 1
+        self.free.extend(int(s) for s in slots)
+        self.count -= len(slots)
+
+    def nbytes_per_instance(self) -> float:
+        total = self.x.nbytes + self.z.nbytes + self.q.nbytes
+        total += sum(getattr(self, n).nbytes for n in _FIELDS_1D)
+        return total / self.capacity
+
+    # ---------------------------------------------------------------- checkpoint
+    def state_dict(self) -> dict:
+        h = self.high
+        s = {"x": self.x[:h], "z": self.z[:h], "q": self.q[:, :h]}
+        s.update({n: getattr(self, n)[:h] for n in _FIELDS_1D})
+        s.update(
+            capacity=self.capacity,
+            high=h,
+            free=np.array(self.free, np.int64),
+            count=self.count,
+            next_birth=self.next_birth,
+        )
+        return s
+
+    def load_state_dict(self, s: dict) -> None:
+        cap, h = int(s["capacity"]), int(s["high"])
+        if not (0 <= h <= cap <= self.max_capacity):
+            raise ValueError(f"memory size {h}/{cap} exceeds max capacity {self.max_capacity}")
+        self.__init__(self.dim, self.n_tables, cap, self.max_capacity)
+        for name in _FIELDS_2D:
+            getattr(self, name)[:h] = s[name]
+        self.q[:, :h] = s["q"]
+        for name in _FIELDS_1D:
+            getattr(self, name)[:h] = s[name]
+        self.high, self.free = h, [int(v) for v in s["free"]]
+        self.count, self.next_birth = int(s["count"]), int(s["next_birth"])
+        if self.count != int(self.alive.sum()):
+            raise ValueError("instance count does not match the alive flags")

@@ -1,0 +1,166 @@
+"""Input scaling and the learned metric Sigma of the weighting function (Section 1.4).
+
+w(x, y) = exp(-(x - y)^T Sigma (x - y)) is evaluated in scaled units u = (x - offset) / scale.
+Sigma = L^T L, so in whitened coordinates z = L u the kernel distance is Euclidean and the
+kd-tree can index z directly. Sigma's TD updates are accumulated in ``pending`` and folded into
+the committed (L, tree) every ``metric_commit_every`` steps, after projecting the eigenvalues to
+[sigma_min_eig, sigma_max_eig] (keeps Sigma symmetric positive definite).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import LearnerConfig
+
+
+class InputScaler:
+    """u = (x - offset) / scale per dimension. Actions always use their box (scaled to [-1, 1]).
+    States use configured ranges where finite ('ranges'), else running Welford statistics
+    ('running': u = (x - mean) / (2 std)), frozen after ``scaling_warmup`` samples."""
+
+    def __init__(
+        self,
+        state_low: np.ndarray | None,
+        state_high: np.ndarray | None,
+        action_low: np.ndarray,
+        action_high: np.ndarray,
+        mode: str,
+        warmup: int,
+    ) -> None:
+        ds, da = _dim(state_low, state_high), len(action_low)
+        self.state_dim, self.action_dim = ds, da
+        finite = (
+            state_low is not None
+            and state_high is not None
+            and bool(np.all(np.isfinite(state_low)) and np.all(np.isfinite(state_high)))
+        )
+        if mode == "auto":
+            mode = "ranges" if finite else "running"
+        if mode == "ranges" and not finite:
+            raise ValueError("scaling='ranges' needs finite state_low and state_high")
+        self.mode = mode
+        self.warmup = int(warmup)
+        a_lo, a_hi = np.asarray(action_low, float), np.asarray(action_high, float)
+        self.offset = np.zeros(ds + da)
+        self.scale = np.ones(ds + da)
+        self.offset[ds:] = 0.5 * (a_lo + a_hi)
+        self.scale[ds:] = np.maximum(0.5 * (a_hi - a_lo), 1e-12)
+        if mode == "ranges":
+            lo, hi = np.asarray(state_low, float), np.asarray(state_high, float)
+            self.offset[:ds] = 0.5 * (lo + hi)
+            self.scale[:ds] = np.maximum(0.5 * (hi - lo), 1e-12)
+        # Welford running statistics of the state part
+        self.count = 0
+        self.mean = np.zeros(ds)
+        self.m2 = np.zeros(ds)
+        self.frozen = mode != "running"
+
+    def observe(self, state: np.ndarray) -> bool:
+        """Feed one state; returns True when the scale changed (the caller re-indexes)."""
+        if self.frozen:
+            return False
+        self.count += 1
+        delta = state - self.mean
+        self.mean += delta / self.count
+        self.m2 += delta * (state - self.mean)
+        if self.count < self.warmup:
+            return False
+        std = np.sqrt(self.m2 / max(self.count - 1, 1))
+        ds = self.state_dim
+        self.offset[:ds] = self.mean
+        self.scale[:ds] = np.where(std > 1e-9, 2.0 * std, 1.0)
+        self.frozen = True
+        return True
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        return (x - self.offset) / self.scale
+
+    def state_dict(self) -> dict:
+        return {k: getattr(self, k) for k in ("offset", "scale", "count", "mean", "m2", "frozen")}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.offset, self.scale = np.array(s["offset"], float), np.array(s["scale"], float)
+        self.mean, self.m2 = np.array(s["mean"], float), np.array(s["m2"], float)
+        self.count, self.frozen = int(s["count"]), bool(s["frozen"])
+
+
+def _dim(lo: np.ndarray | None, hi: np.ndarray | None) -> int:
+    arr = lo if lo is not None else hi
+    if arr is None:
+        raise ValueError("state bounds give no dimension")
+    return len(arr)
+
+
+class Metric:
+    """The shared Sigma (Section 1.4): committed (used by the kernel and the tree) and pending
+    (accumulating TD gradient steps until the next commit)."""
+
+    def __init__(self, dim: int, cfg: LearnerConfig) -> None:
+        self.dim = dim
+        self.mode = cfg.sigma_mode
+        self.lr = cfg.sigma_lr
+        self.max_step = cfg.sigma_max_step
+        self.lo, self.hi = cfg.sigma_min_eig, cfg.sigma_max_eig
+        self.commit_every, self.commit_tol = cfg.metric_commit_every, cfg.metric_commit_tol
+        sigma0 = np.eye(dim) / cfg.bandwidth**2
+        self.sigma = self._project(sigma0)
+        self.L = self._factor(self.sigma, self.mode)
+        self.pending = self.sigma.copy()
+        self.steps_since_commit = 0
+
+    def td_step(self, alpha: float, error: float, grad: np.ndarray) -> None:
+        """Sigma += lr * alpha * E * dQ/dSigma (paper's Sigma update, E = target - Q),
+        bounded to ``sigma_max_step`` * ||Sigma|| per step."""
+        if self.mode == "off" or self.lr == 0.0:
+            return
+        step = self.lr * alpha * error * grad
+        if self.mode == "diagonal":
+            step = np.diag(np.diag(step))
+        norm, cap = np.linalg.norm(step), self.max_step * np.linalg.norm(self.pending)
+        if norm > cap:
+            step *= cap / norm
+        self.pending += 0.5 * (step + step.T)
+        self.steps_since_commit += 1
+
+    def maybe_commit(self, force: bool = False) -> bool:
+        """Fold pending into committed when due and changed enough; True if L changed."""
+        if self.mode == "off" and not force:
+            return False
+        if not force and self.steps_since_commit < self.commit_every:
+            return False
+        self.steps_since_commit = 0
+        new = self._project(self.pending)
+        self.pending = new.copy()
+        change = np.linalg.norm(new - self.sigma) / np.linalg.norm(self.sigma)
+        if change <= self.commit_tol and not force:
+            return False
+        self.sigma, self.L = new, self._factor(new, self.mode)
+        return True
+
+    def _project(self, s: np.ndarray) -> np.ndarray:
+        s = 0.5 * (s + s.T)
+        if self.mode != "full":
+            return np.diag(np.clip(np.diag(s), self.lo, self.hi))
+        vals, vecs = np.linalg.eigh(s)
+        return (vecs * np.clip(vals, self.lo, self.hi)) @ vecs.T
+
+    @staticmethod
+    def _factor(s: np.ndarray, mode: str) -> np.ndarray:
+        if mode != "full":  # diagonal Sigma: z keeps the input's axes
+            return np.diag(np.sqrt(np.diag(s)))
+        vals, vecs = np.linalg.eigh(s)
+        return (vecs * np.sqrt(np.maximum(vals, 0.0))).T  # L^T L = Sigma
+
+    def state_dict(self) -> dict:
+        return {
+            "sigma": self.sigma,
+            "L": self.L,
+            "pending": self.pending,
+            "steps_since_commit": self.steps_since_commit,
+        }
+
+    def load_state_dict(self, s: dict) -> None:
+        self.sigma, self.L = np.array(s["sigma"], float), np.array(s["L"], float)
+        self.pending = np.array(s["pending"], float)
+        self.steps_since_commit = int(s["steps_since_commit"])

@@ -1,0 +1,189 @@
+"""Continuous action selection: argsup_a Q(s, a) by beam search (Section 1.2).
+
+Several gradient ascents on Q(s, .) run in parallel from actions spread over the box (plus the
+preferred action), vectorised over beams, with the analytic gradient dQ/da of the kernel
+regression. ONE neighbour query per state collects the candidate instances: every instance
+within tau_k of {(s, a): a any action}, found as a ball query in the projected coordinates
+y = P^T z, P an orthonormal basis of the directions an action change cannot move z along (for a
+diagonal Sigma: the state part of z); capped at ``candidate_cap``. Every beam iteration then works
+on that small dense matrix, and the exact neighbours of the chosen (s, a) come from it too.
+Steps are normalised-gradient moves accepted only if Q rises, halved otherwise, down to
+``beam_resolution`` (fine final refinement: calibration failure mode 4). Ties (within
+``tie_tolerance``, e.g. an empty or flat Q) go to the beam closest to the preferred action (the
+box centre or the previous action), never to full lock (failure mode 1).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .qfunction import QFunction
+
+
+@dataclass
+class Candidates:
+    """The instances that can be neighbours of (s, a) for some a in the box."""
+
+    zs: np.ndarray  # z of (s, centre action): z(s, a) = zs + la @ unit(a)
+    la: np.ndarray  # (d, action_dim) action columns of L, per unit action
+    ids: np.ndarray  # candidate slots
+    zc: np.ndarray  # their z
+    complete: bool  # False if capped (then exact neighbours need an index query)
+
+
+class BeamSearch:
+    def __init__(self, q: QFunction) -> None:
+        self.q = q
+        cfg, da = q.cfg, q.action_dim
+        per_dim = cfg.screen_points if da == 1 else max(3, round(cfg.screen_points ** (1 / da)))
+        axis = np.linspace(-1.0, 1.0, per_dim)
+        self.grid = np.array(list(itertools.product(axis, repeat=da)), float)  # spread starts
+        self.h0 = 1.0 / (per_dim - 1)  # half a grid spacing... doubled on the first success
+        self.half = 0.5 * (q.action_high - q.action_low)
+        self.centre = 0.5 * (q.action_high + q.action_low)
+        self.last_candidates = 0  # diagnostics: candidate-set size of the last call
+        self.capped = 0  # how often the candidate cap was hit
+
+    # ---------------------------------------------------------------- coordinates
+    def to_unit(self, action: np.ndarray) -> np.ndarray:
+        return np.clip((action - self.centre) / self.half, -1.0, 1.0)
+
+    def from_unit(self, ua: np.ndarray) -> np.ndarray:
+        return np.clip(self.centre + self.half * ua, self.q.action_low, self.q.action_high)
+
+    # ---------------------------------------------------------------- candidates
+    def candidates(self, state: np.ndarray) -> Candidates:
+        q, cfg = self.q, self.q.cfg
+        ds = q.state_dim
+        L = q.metric.L
+        u_s = (state - q.scaler.offset[:ds]) / q.scaler.scale[:ds]
+        u_c = (self.centre - q.scaler.offset[ds:]) / q.scaler.scale[ds:]
+        la = L[:, ds:] * (self.half / q.scaler.scale[ds:])
+        zs = L[:, :ds] @ u_s + L[:, ds:] @ u_c
+        ids, complete = q.index.candidates(zs @ q.index.projection, cfg.tau_k, cfg.candidate_cap)
+        zc = q.memory.z[ids]
+        if not complete:
+            self.capped += 1
+        self.last_candidates = len(ids)
+        return Candidates(zs, la, ids, zc, complete)
+
+    def neighbours_at(self, cand: Candidates, action: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """Exact neighbours (ids (1, k), d2 (1, k)) of (s, action), from the candidates."""
+        q, cfg = self.q, self.q.cfg
+        z = cand.zs + cand.la @ self.to_unit(action)
+        if not cand.complete:
+            return q.index.query(z[None], cfg.k_neighbours, cfg.tau_k)
+        from .neighbours import _finish
+
+        return _finish(z[None], cand.ids[None], q.memory.z, cfg.k_neighbours, cfg.tau_k)
+
+    # ---------------------------------------------------------------- search
+    def argsup(self, state: np.ndarray, table=None, previous: np.ndarray | None = None,
+               cand: Candidates | None = None) -> np.ndarray:
+        """Greedy action (raw units) for one state; ``table`` as in QFunction.values_of.
+
+        Stage 1 evaluates Q at a grid of actions spread over the box (one batched evaluation);
+        the ``n_beams`` best of them, plus the preferred action, start parallel gradient
+        ascents. Each ascent iteration is a vectorised line search along every active beam's
+        gradient: steps h * (1, 1/2, ..., 1/32) in one batched evaluation; the best improving
+        trial is accepted (h doubles if the full step won) and h shrinks 64x when none improves
+        (the maximum along the gradient is then within h/32), until h < beam_resolution."""
+        cfg = self.q.cfg
+        pref = np.zeros(self.q.action_dim)
+        if cfg.tie_preference == "previous" and previous is not None:
+            pref = self.to_unit(np.asarray(previous, float))
+        if cand is None:
+            cand = self.candidates(state)
+        if len(cand.ids) == 0:  # empty neighbourhood: Q = Q0 everywhere, a tie
+            return self.from_unit(pref)
+        ev = _BeamEvaluator(cand, self.q.values_of(cand.ids, table), cfg)
+        grid = np.vstack([pref[None], self.grid])
+        qg, gg = ev(grid)
+        keep = np.concatenate([[0], 1 + np.argsort(-qg[1:], kind="stable")[: cfg.n_beams]])
+        ua, qv, g = grid[keep], qg[keep], gg[keep]
+        da, nf = ua.shape[1], len(_FRACTIONS)
+        h = np.full(len(ua), 2.0 * self.h0)
+        for _ in range(cfg.beam_iters):
+            gn = np.abs(g[:, 0]) if da == 1 else np.sqrt(np.einsum("ba,ba->b", g, g))
+            act = np.flatnonzero((h >= cfg.beam_resolution) & (gn > 0))
+            if len(act) == 0:
+                break
+            steps = (h[act] / gn[act])[:, None] * _FRACTIONS  # (active, nf) per unit gradient
+            trials = (ua[act, None, :] + steps[..., None] * g[act, None, :]).reshape(-1, da)
+            np.clip(trials, -1.0, 1.0, out=trials)
+            qt, gt = ev(trials)
+            best = qt.reshape(len(act), nf).argmax(axis=1)
+            pick = nf * np.arange(len(act)) + best
+            better = qt[pick] > qv[act] + cfg.tie_tolerance  # flat: stay (ties, mode 1)
+            won, pw = act[better], pick[better]
+            ua[won], qv[won], g[won] = trials[pw], qt[pw], gt[pw]
+            h[act] = np.where(better, (2.0 * _FRACTIONS[best]) * h[act], h[act] / 64.0)
+        ties = qv >= qv.max() - cfg.tie_tolerance
+        dist = np.where(ties, np.einsum("ba,ba->b", ua - pref, ua - pref), np.inf)
+        return self.from_unit(ua[int(np.argmin(dist))])
+
+
+_FRACTIONS = 0.5 ** np.arange(6)  # line-search step fractions 1, 1/2, ..., 1/32
+
+
+class _BeamEvaluator:
+    """Q(s, a) and dQ/d(unit action) over one state's candidate matrix (exact kernel regression:
+    the k nearest within tau_k). With z(a) = zs + la @ a, the squared distance to candidate c is
+    d2 = A_c + 2 a . B_c + a^T M a, A_c = |zs - z_c|^2, B_c = la^T (zs - z_c), M = la^T la, and
+    from dQ/dz = -2 sum_c p_c (Q_c - Q)(z - z_c):
+
+        dQ/da = -2 [ sum_c p_c Q_c B_c - Q sum_c p_c B_c + (sum_c p_c Q_c - Q sum_c p_c) M a ]
+
+    so one (rows x C) @ (C x (2 + 2 da)) product gives Q and the gradient for every row."""
+
+    def __init__(self, cand: Candidates, values: np.ndarray, cfg) -> None:
+        rel = cand.zs - cand.zc
+        self.a = np.einsum("cd,cd->c", rel, rel)
+        b = rel @ cand.la  # (C, da)
+        self.b2 = (2.0 * b).T.copy()  # (da, C)
+        self.m = cand.la.T @ cand.la
+        self.v = values
+        self.da = b.shape[1]
+        # columns: 1, Q_c, B_c (da), Q_c B_c (da)
+        self.basis = np.column_stack([np.ones(len(values)), values, b, values[:, None] * b])
+        self.tau2, self.k = cfg.tau_k**2, cfg.k_neighbours
+        self.w0, self.q0 = cfg.prior_weight, cfg.prior_q
+
+    def __call__(self, ua: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        da = self.da
+        if da == 1:
+            u = ua[:, :1]
+            uam = u * self.m[0, 0]
+            d2 = u * self.b2[0]  # explicit outer product: tiny inner dims are slow in BLAS
+            d2 += self.a
+            d2 += uam * u
+        else:
+            uam = ua @ self.m
+            d2 = ua @ self.b2
+            d2 += self.a
+            d2 += (uam * ua).sum(axis=1)[:, None]
+        within = d2 <= self.tau2
+        if d2.shape[1] > self.k and np.count_nonzero(within) > self.k:  # the k nearest only
+            kth = np.partition(d2, self.k - 1, axis=1)[:, self.k - 1 : self.k]
+            within &= d2 <= kth
+        np.negative(d2, out=d2)
+        np.exp(d2, out=d2)
+        d2 *= within  # d2 now holds the weights w
+        s = d2 @ self.basis  # sum w, sum w Q, sum w B, sum w Q B
+        total = s[:, 0] + self.w0
+        empty = total <= 0.0  # no neighbour (and no prior weight): Q0, flat
+        if empty.any():
+            total[empty] = 1.0
+        qv = (s[:, 1] + self.w0 * self.q0) / total
+        lin = s[:, 2 + da :] - qv[:, None] * s[:, 2 : 2 + da]
+        lin += (s[:, 1] - qv * s[:, 0])[:, None] * uam
+        lin *= (-2.0 / total)[:, None]
+        if empty.any():
+            qv[empty], lin[empty] = self.q0, 0.0
+        return qv, lin

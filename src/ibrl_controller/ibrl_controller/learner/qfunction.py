@@ -1,0 +1,360 @@
+"""The instance-based Q function (Section 1): memory + neighbour index + metric + kernel.
+
+This is the object the planner works with (``agent.q``): batch prediction, greedy values
+max_a Q(s, a), TD updates toward arbitrary targets (Eq. 2), instance listing and change
+notification. Raw inputs x = [state, action] in the environment's units.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .averaging import SizeBound
+from .config import LearnerConfig
+from .instances import InstanceMemory
+from .kernel import grad_sigma, regress
+from .metric import InputScaler, Metric
+from .neighbours import make_index
+from .schedules import per_instance_alpha
+
+# listener(kind, slots, delta): kind in {"update", "add", "remove", "reindex"}; delta is the
+# (n_tables, len(slots)) value change for "update", else None.
+Listener = Callable[[str, np.ndarray, np.ndarray | None], None]
+
+
+def check_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray:
+    """Float array with the given trailing shape and only finite entries, else ValueError."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: not numeric ({exc})") from None
+    if arr.shape[arr.ndim - len(shape_tail) :] != shape_tail or arr.ndim < len(shape_tail):
+        raise ValueError(
+            f"{name}: expected shape (..., {', '.join(map(str, shape_tail))}), got {arr.shape}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains non-finite values (NaN or inf)")
+    return arr
+
+
+def check_scalar(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: not a number ({value!r})") from None
+    if not np.isfinite(v):
+        raise ValueError(f"{name}: must be finite, got {v}")
+    return v
+
+
+@dataclass(frozen=True)
+class InstanceView:
+    """A copy of the stored instances: slot ids, inputs x = [s, a], values (n_tables, n)."""
+
+    ids: np.ndarray
+    x: np.ndarray
+    values: np.ndarray
+    visits: np.ndarray
+    state_dim: int
+
+    @property
+    def states(self) -> np.ndarray:
+        return self.x[:, : self.state_dim]
+
+    @property
+    def actions(self) -> np.ndarray:
+        return self.x[:, self.state_dim :]
+
+    @property
+    def q(self) -> np.ndarray:
+        """Mean over the value tables: the estimate the policy acts on."""
+        return self.values.mean(axis=0)
+
+
+class QFunction:
+    def __init__(
+        self,
+        state_dim: int,
+        action_low,
+        action_high,
+        cfg: LearnerConfig,
+        state_low=None,
+        state_high=None,
+    ) -> None:
+        from .policy import BeamSearch  # policy depends on this module
+
+        self.cfg = cfg
+        self.action_low = check_array("action_low", action_low, (len(np.atleast_1d(action_low)),))
+        self.action_high = check_array("action_high", action_high, self.action_low.shape)
+        if not np.all(self.action_high > self.action_low):
+            raise ValueError("action_high must exceed action_low in every dimension")
+        self.state_dim, self.action_dim = int(state_dim), len(self.action_low)
+        self.dim = self.state_dim + self.action_dim
+        s_lo = None if state_low is None else np.asarray(state_low, float).reshape(state_dim)
+        s_hi = None if state_high is None else np.asarray(state_high, float).reshape(state_dim)
+        if s_lo is None and s_hi is None:
+            s_lo = np.full(state_dim, -np.inf)
+            s_hi = np.full(state_dim, np.inf)
+        self.n_tables = 1 if cfg.value_estimator == "single" else 2
+        self.memory = InstanceMemory(
+            self.dim, self.n_tables, cfg.initial_capacity, cfg.max_instances + 2
+        )
+        self.index = make_index(self.memory, cfg.neighbour_search, cfg.rebuild_every, cfg.leafsize)
+        self.scaler = InputScaler(
+            s_lo, s_hi, self.action_low, self.action_high, cfg.scaling, cfg.scaling_warmup
+        )
+        self.metric = Metric(self.dim, cfg)
+        self.size_bound = SizeBound(self, cfg.size_bound_policy, cfg.max_instances, cfg.score_batch)
+        self.search = BeamSearch(self)
+        self.index.set_projection(self._projection())
+        self.stamp = 0  # the agent's step counter (LRU stamps)
+        self.alpha = cfg.alpha_initial  # default step size for planner updates (agent sets it)
+        self.value_version = 0  # bumped on every value change
+        self.structure_version = 0  # bumped on every add/remove/re-index
+        self._listeners: list[Listener] = []
+        self._backup_parity = 0
+
+    # ------------------------------------------------------------------ coordinates
+    def to_z(self, x: np.ndarray) -> np.ndarray:
+        """Whitened coordinates z = L . scale(x): Euclidean distance = kernel metric."""
+        return self.scaler.transform(x) @ self.metric.L.T
+
+    def __len__(self) -> int:
+        return self.memory.count
+
+    @property
+    def count(self) -> int:
+        return self.memory.count
+
+    @property
+    def version(self) -> tuple[int, int]:
+        """(value_version, structure_version): changes whenever Q can have changed."""
+        return self.value_version, self.structure_version
+
+    def subscribe(self, listener: Listener) -> None:
+        """Call ``listener(kind, slots, delta)`` after every change (planner priorities)."""
+        self._listeners.append(listener)
+
+    def _notify(self, kind: str, slots: np.ndarray, delta: np.ndarray | None = None) -> None:
+        for fn in self._listeners:
+            fn(kind, slots, delta)
+
+    # ------------------------------------------------------------------ evaluation
+    def neighbours(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """Exact neighbours of rows of x: slot ids (m, k; -1 = none) and squared kernel
+        distances (m, k; inf = none), nearest first."""
+        x = check_array("x", x, (self.dim,)).reshape(-1, self.dim)
+        return self.index.query(self.to_z(x), self.cfg.k_neighbours, self.cfg.tau_k)
+
+    def values_of(self, ids: np.ndarray, table: int | str | None = None) -> np.ndarray:
+        """Instance values: one table (int), 'min' over tables, or None = mean."""
+        q, ids = self.memory.q, np.maximum(ids, 0)
+        if isinstance(table, int | np.integer):
+            return q[table, ids]
+        if self.n_tables == 1:
+            return q[0, ids]
+        if table is None:
+            return 0.5 * (q[0, ids] + q[1, ids])
+        return np.minimum(q[0, ids], q[1, ids])  # "min"
+
+    def mean_values(self, ids: np.ndarray) -> np.ndarray:
+        return self.values_of(ids, None)
+
+    def regress_at(self, ids, d2, table=None) -> tuple[np.ndarray, np.ndarray]:
+        return regress(d2, self.values_of(ids, table), self.cfg.prior_q, self.cfg.prior_weight)
+
+    def predict(self, x, table: int | str | None = None) -> np.ndarray:
+        """Q(x) for rows of x = [s, a] (batch); table None = mean of the value tables."""
+        ids, d2 = self.neighbours(x)
+        return self.regress_at(ids, d2, table)[0]
+
+    def greedy(
+        self, states, table: int | str | None = None, previous_actions=None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """max_a Q(s, a) and argsup_a for rows of states (beam search, Section 1.2).
+        Returns (values (m,), actions (m, action_dim)); values are exact predictions."""
+        states = check_array("states", states, (self.state_dim,)).reshape(-1, self.state_dim)
+        prev = None
+        if previous_actions is not None:
+            prev = check_array("previous_actions", previous_actions, (self.action_dim,))
+            prev = prev.reshape(-1, self.action_dim)
+        acts = (
+            np.stack(
+                [
+                    self.search.argsup(s, table, None if prev is None else prev[i])
+                    for i, s in enumerate(states)
+                ]
+            )
+            if len(states)
+            else np.zeros((0, self.action_dim))
+        )
+        vals = self.predict(np.hstack([states, acts]), table) if len(states) else np.zeros(0)
+        return vals, acts
+
+    # ------------------------------------------------------------------ learning (Eq. 2)
+    def td_update_at(
+        self,
+        x: np.ndarray,
+        ids: np.ndarray,
+        d2: np.ndarray,
+        target: float,
+        alpha: float,
+        table: int | None = None,
+        learn_metric: bool = False,
+    ) -> tuple[float, float]:
+        """Q_i += alpha_i * E * w_i / sum_j w_j for the neighbours (ids, d2) of x, with
+        E = target - Q(x) (Eq. 2; Figure 1's E has the opposite sign, a typo). ``table``
+        None updates every table toward the same target. Returns (E, Q(x) before)."""
+        valid = ids >= 0
+        slots = ids[valid]
+        tables = range(self.n_tables) if table is None else [int(table)]
+        deltas = np.zeros((self.n_tables, len(slots)))
+        err0 = q0 = 0.0
+        p_used = None
+        for n, t in enumerate(tables):
+            vals = self.values_of(ids, t)
+            q, p = regress(d2, vals, self.cfg.prior_q, self.cfg.prior_weight)
+            err = target - float(q)
+            if n == 0:
+                err0, q0, p_used, v_used = err, float(q), p, vals
+            a_i = per_instance_alpha(
+                alpha,
+                self.memory.visits[slots],
+                self.cfg.visit_exponent,
+                self.cfg.alpha_instance_floor,
+            )
+            deltas[t] = a_i * err * p[valid]
+        if learn_metric and len(slots) and self.metric.mode != "off":
+            du = (x - self.memory.x[slots]) / self.scaler.scale
+            g = grad_sigma(p_used[valid], v_used[valid], q0, du)
+            self.metric.td_step(alpha, err0, g)
+        if len(slots):
+            self.memory.q[:, slots] += deltas
+            self.memory.visits[slots] += p_used[valid]
+            self.memory.last_used[slots] = self.stamp
+            self.size_bound.mark_dirty(slots)
+            self.value_version += 1
+            self._notify("update", slots, deltas)
+        return err0, q0
+
+    def update(self, x, target, alpha: float | None = None, table: int | None = None) -> float:
+        """Planner API: one TD update (Eq. 2) of the neighbours of the state-action x toward
+        ``target``; alpha defaults to the agent's current alpha(t). Returns E = target - Q(x).
+        Stores nothing. Raises ValueError (before any change) on non-finite input."""
+        x = check_array("x", x, (self.dim,)).reshape(self.dim)
+        target = check_scalar("target", target)
+        a = self.alpha if alpha is None else check_scalar("alpha", alpha)
+        if table is not None and not 0 <= int(table) < self.n_tables:
+            raise ValueError(f"table: must be in [0, {self.n_tables}), got {table}")
+        ids, d2 = self.index.query(self.to_z(x[None]), self.cfg.k_neighbours, self.cfg.tau_k)
+        return self.td_update_at(x, ids[0], d2[0], target, a, table)[0]
+
+    def backup(
+        self,
+        x,
+        reward,
+        next_state,
+        terminal: bool = False,
+        gamma: float | None = None,
+        alpha: float | None = None,
+    ) -> float:
+        """Planner API: value propagation for a (simulated) transition x=(s, a) -> r, s'.
+        target = r + gamma * max_a' Q(s', a') (0 if terminal); with the double estimator the
+        tables alternate: select a' with one, evaluate with the other, update the first.
+        Returns E."""
+        x = check_array("x", x, (self.dim,)).reshape(self.dim)
+        reward = check_scalar("reward", reward)
+        g = self.cfg.gamma if gamma is None else check_scalar("gamma", gamma)
+        s2 = check_array("next_state", next_state, (self.state_dim,)).reshape(self.state_dim)
+        table, other = self._tables_for_backup()
+        target = reward
+        if not terminal:
+            a2 = self.search.argsup(s2, table, None)
+            target += g * float(self.predict(np.concatenate([s2, a2])[None], other)[0])
+        return self.update(x, target, alpha, table)
+
+    def _tables_for_backup(self) -> tuple[int | None, int | str | None]:
+        if self.n_tables == 1:
+            return None, None
+        self._backup_parity ^= 1
+        x = self._backup_parity
+        return x, (1 - x) if self.cfg.value_estimator == "double" else "min"
+
+    # ------------------------------------------------------------------ storage
+    def add_instances(
+        self, x, values, visits=None, stamp: int | None = None, enforce: bool = True
+    ) -> np.ndarray:
+        """Store instances (rows of x) with values ((m,) for every table, or
+        (n_tables, m)); no density gate (demonstrations, tests, benchmarks). Returns slots."""
+        x = check_array("x", x, (self.dim,)).reshape(-1, self.dim)
+        m = len(x)
+        values = (
+            check_array("values", values, (m,))
+            if np.ndim(values) == 1
+            else check_array("values", values, (self.n_tables, m))
+        )
+        qv = np.broadcast_to(values, (self.n_tables, m))
+        visits = np.zeros(m) if visits is None else check_array("visits", visits, (m,))
+        if self.memory.count + m > self.memory.max_capacity:
+            raise ValueError(
+                f"cannot add {m} instances: at most {self.cfg.max_instances} kept "
+                f"(+1 transient); add fewer"
+            )
+        slots = self.memory.add(x, self.to_z(x), qv, visits, self.stamp if stamp is None else stamp)
+        self.index.add(slots)
+        self.size_bound.on_added(slots)
+        self.structure_version += 1
+        self._notify("add", slots)
+        if enforce:
+            self.size_bound.enforce()
+        return slots
+
+    def remove_instances(self, slots) -> None:
+        slots = np.asarray(slots, np.int64)
+        self.memory.remove(slots)
+        self.index.remove(slots)
+        self.structure_version += 1
+        self._notify("remove", slots)
+
+    def _projection(self) -> np.ndarray:
+        """Orthonormal basis (d, d - action_dim) of the complement of the action columns of L:
+        y = z @ P does not depend on the action (candidate search, policy.py)."""
+        u, _, _ = np.linalg.svd(self.metric.L[:, self.state_dim:], full_matrices=True)
+        return u[:, self.action_dim:]
+
+    def reindex(self) -> None:
+        """Recompute z for every instance (after Sigma or the scale changed) and rebuild."""
+        ids = self.memory.alive_ids()
+        self.memory.z[ids] = self.to_z(self.memory.x[ids])
+        self.index.set_projection(self._projection())
+        self.index.rebuild()
+        self.size_bound.mark_dirty(ids)
+        self.structure_version += 1
+        self._notify("reindex", ids)
+
+    def instances(self) -> InstanceView:
+        """Copy of all stored instances (for the planner / inspection)."""
+        ids = self.memory.alive_ids()
+        return InstanceView(
+            ids,
+            self.memory.x[ids].copy(),
+            self.memory.q[:, ids].copy(),
+            self.memory.visits[ids].copy(),
+            self.state_dim,
+        )
+
+    def check_consistency(self) -> None:
+        """Raise AssertionError if memory, index and counters disagree (tests, debugging)."""
+        mem = self.memory
+        ids = mem.alive_ids()
+        assert mem.count == len(ids), "count != alive"
+        assert np.all(np.isfinite(mem.x[ids])) and np.all(np.isfinite(mem.q[:, ids]))
+        assert np.allclose(mem.z[ids], self.to_z(mem.x[ids])), "stale z"
+        assert not set(mem.free) & set(ids.tolist()), "alive slot in free list"
+        if hasattr(self.index, "tree_live"):
+            covered = set(self.index.tree_ids[self.index.tree_live].tolist())
+            covered |= set(self.index.pending)
+            assert covered == set(ids.tolist()), "index does not cover the alive instances"

@@ -1,0 +1,64 @@
+"""Headless training and evaluation: the simulator core and the controller core in one
+process, no ROS. The same loop, step for step, as the nodes run in lockstep mode:
+
+    obs = sim.reset(track, speed)                   # trial i of the schedule
+    loop: command = controller.step(obs, r_{t-1})   # DoIBRLStep
+          obs, r, terminal = sim.step(command)
+    controller.step(obs, r, terminal, truncated)    # the terminal update
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from highway_sim.schedule import TrialSchedule
+from highway_sim.simulator import Simulator, TrialSummary
+from ibrl_controller.controller import ControllerCore
+
+
+@dataclass
+class TrialRecord:
+    summary: TrialSummary
+    instances: int
+    wall_time: float  # [s]
+    steps_per_second: float
+
+
+def run_trial(sim: Simulator, controller, track: str, speed: float) -> TrialSummary:
+    """One trial of `controller` (anything with begin_trial/step) on `sim`."""
+    obs = sim.reset(track=track, speed=speed)
+    controller.begin_trial()
+    reward = 0.0
+    while True:
+        steering, acceleration = controller.step(obs, reward)
+        result = sim.step(steering, acceleration)
+        obs, reward = result.observation, result.reward
+        if result.terminal:
+            truncated = result.summary.termination_reason == "timeout"
+            controller.step(obs, reward, terminal=True, truncated=truncated)
+            return result.summary
+
+
+def train(
+    sim: Simulator,
+    controller: ControllerCore,
+    schedule: TrialSchedule,
+    n_trials: int,
+    first_trial: int = 0,
+    on_trial: Callable[[int, TrialRecord], None] | None = None,
+) -> list[TrialRecord]:
+    """Run trials first_trial .. first_trial + n_trials - 1 of the schedule."""
+    records = []
+    for i in range(first_trial, first_trial + n_trials):
+        track, speed = schedule.trial(i)
+        t0 = time.perf_counter()
+        summary = run_trial(sim, controller, track, speed)
+        wall = time.perf_counter() - t0
+        rate = summary.steps / max(wall, 1e-9)
+        rec = TrialRecord(summary, controller.learner.q.count, wall, rate)
+        records.append(rec)
+        if on_trial is not None:
+            on_trial(i, rec)
+    return records

@@ -1,0 +1,77 @@
+"""argsup by beam search (Section 1.2): global maximum of a multimodal Q, ties, 2-D actions."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
+
+
+def multimodal(a):
+    """Three peaks on [-1, 1]; the global one is narrow, at a = 0.62."""
+    return (0.8 * np.exp(-((a + 0.6) / 0.15) ** 2) + 0.7 * np.exp(-((a - 0.0) / 0.2) ** 2)
+            + 1.0 * np.exp(-((a - 0.62) / 0.06) ** 2))
+
+
+def make(action_low=(-1.0,), action_high=(1.0,), **kw):
+    cfg = LearnerConfig(**{"value_estimator": "single", "bandwidth": 0.05, "tau_k": 3.0,
+                           "k_neighbours": 16, **kw})
+    return IBRLLearner(1, list(action_low), list(action_high), cfg, [-1.0], [1.0], seed=0)
+
+
+def test_beam_search_finds_global_maximum_of_multimodal_q():
+    ag = make()
+    a = np.linspace(-1, 1, 161)
+    for s in (-0.5, 0.0, 0.5):
+        ag.q.add_instances(np.column_stack([np.full_like(a, s), a]), multimodal(a))
+    for s in (0.0, 0.02):
+        act = ag.q.search.argsup(np.array([s]))
+        grid = np.linspace(-1, 1, 4001)
+        q = ag.q.predict(np.column_stack([np.full_like(grid, s), grid]))
+        q_act = ag.q.predict(np.array([[s, act[0]]]))[0]
+        assert abs(act[0] - grid[np.argmax(q)]) < 0.01  # the narrow global peak, not a local one
+        assert q_act >= q.max() - 1e-4
+    # greedy() returns the value max_a Q(s, a) and the argsup, for a batch of states
+    vals, acts = ag.q.greedy(np.array([[0.0], [0.5]]))
+    assert acts.shape == (2, 1) and np.allclose(acts[:, 0], 0.62, atol=0.01)
+    assert np.allclose(vals, ag.q.predict(np.column_stack([[0.0, 0.5], acts[:, 0]])))
+
+
+def test_fine_resolution_near_optimum():
+    # steering-like box +-0.1 rad; the optimum at 0.0123 must be found to ~0.002 rad
+    ag = make(action_low=(-0.1,), action_high=(0.1,), bandwidth=0.2, tau_k=3.0)
+    a = np.linspace(-0.1, 0.1, 41)
+    ag.q.add_instances(np.column_stack([np.zeros_like(a), a]), -((a - 0.0123) / 0.1) ** 2)
+    act = ag.q.search.argsup(np.array([0.0]))
+    assert abs(act[0] - 0.0123) < 0.002
+
+
+@pytest.mark.parametrize("pref", ["centre", "previous"])
+def test_ties_on_empty_or_flat_q_never_pick_full_lock(pref):
+    ag = make(tie_preference=pref)
+    assert ag.q.search.argsup(np.array([0.3]), previous=np.array([0.4]))[0] == (
+        0.0 if pref == "centre" else 0.4)
+    # a flat Q (all instances equal) is a tie too
+    a = np.linspace(-1, 1, 21)
+    ag.q.add_instances(np.column_stack([np.zeros_like(a), a]), np.full_like(a, -3.0))
+    act = ag.q.search.argsup(np.array([0.0]), previous=np.array([0.4]))[0]
+    assert act == pytest.approx(0.0 if pref == "centre" else 0.4, abs=1e-9)
+    assert abs(act) < 1.0
+
+
+def test_two_dimensional_action_box():
+    cfg = LearnerConfig(value_estimator="single", bandwidth=0.1, tau_k=3.0, k_neighbours=16,
+                        screen_points=81)
+    ag = IBRLLearner(1, [-0.1, -3.0], [0.1, 2.0], cfg, [-1.0], [1.0])
+    g1, g2 = np.meshgrid(np.linspace(-0.1, 0.1, 31), np.linspace(-3, 2, 31))
+    st, ac = np.zeros(g1.size), np.column_stack([g1.ravel(), g2.ravel()])
+    peak = np.array([0.03, -1.0])
+    v = -(((ac - peak) / [0.1, 2.5]) ** 2).sum(axis=1)
+    ag.q.add_instances(np.column_stack([st, ac]), v)
+    act = ag.q.search.argsup(np.array([0.0]))
+    assert np.allclose(act, peak, atol=[0.004, 0.1])
+    assert np.all(act >= [-0.1, -3.0]) and np.all(act <= [0.1, 2.0])
