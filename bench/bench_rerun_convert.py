@@ -40,30 +40,45 @@ def main() -> int:
         t0 = time.perf_counter()
         data = synthesize_drive(trials, args.steps_per_trial, seed=0)
         counts = write_bag(Path(tmp) / "bag", data)
-        print(f"bag: {sum(counts.values())} messages, {len(data.step['sim_time'])} steps, "
-              f"{trials} trials (written in {time.perf_counter() - t0:.1f} s)")  # fmt: skip
+        print(
+            f"bag: {sum(counts.values())} messages, {len(data.step['sim_time'])} steps, "
+            f"{trials} trials (written in {time.perf_counter() - t0:.1f} s)"
+        )
 
         best = None
         for i in range(args.repeat):
             out = Path(tmp) / f"run{i}.rrd"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             report = convert_bag(Path(tmp) / "bag", out)
-            total = time.perf_counter() - t0
+            total, cpu = time.perf_counter() - t0, time.process_time() - c0
             if best is None or total < best[0]:
-                best = (total, report)
-        total, report = best
+                best = (total, cpu, report)
+        total, cpu, report = best
         size = report.output.stat().st_size / 2**20
-        print(f"convert: {report.messages} messages in {total:.2f} s "
-              f"({report.messages / total:,.0f} messages/s; read {report.read_s:.2f} s, "
-              f"send+write {report.write_s:.2f} s), {size:.1f} MiB .rrd, "
-              f"best of {args.repeat}")  # fmt: skip
+        print(
+            f"convert: {report.messages} messages in {total:.2f} s "
+            f"({report.messages / total:,.0f} messages/s; read {report.read_s:.2f} s, "
+            f"send+write {report.write_s:.2f} s; CPU {cpu:.2f} s), {size:.1f} MiB .rrd, "
+            f"best of {args.repeat}"
+        )
 
         s = data.step
         n = min(args.live_steps, len(s["sim_time"]))
         rows = [
-            {k: float(s[k][i]) for k in ("x", "y", "heading", "speed", "lateral_offset",
-                                         "heading_error", "steering_angle", "steering_command",
-                                         "reward")}  # fmt: skip
+            {
+                k: float(s[k][i])
+                for k in (
+                    "x",
+                    "y",
+                    "heading",
+                    "speed",
+                    "lateral_offset",
+                    "heading_error",
+                    "steering_angle",
+                    "steering_command",
+                    "reward",
+                )
+            }
             for i in range(n)
         ]
         viz = LiveViz(mode="save", path=Path(tmp) / "live.rrd")
@@ -71,18 +86,29 @@ def main() -> int:
         t_all = time.perf_counter()
         for i, r in enumerate(rows):
             t0 = time.perf_counter()
-            viz.log_step(float(s["sim_time"][i]), int(s["trial"][i]), int(s["step"][i]),
-                         x=r["x"], y=r["y"], heading=r["heading"], speed=r["speed"],
-                         lateral_offset=r["lateral_offset"], heading_error=r["heading_error"],
-                         steering=r["steering_angle"], steering_command=r["steering_command"],
-                         reward=r["reward"])  # fmt: skip
+            viz.log_step(
+                float(s["sim_time"][i]),
+                int(s["trial"][i]),
+                int(s["step"][i]),
+                x=r["x"],
+                y=r["y"],
+                heading=r["heading"],
+                speed=r["speed"],
+                lateral_offset=r["lateral_offset"],
+                heading_error=r["heading_error"],
+                steering=r["steering_angle"],
+                steering_command=r["steering_command"],
+                reward=r["reward"],
+            )
             per_step[i] = time.perf_counter() - t0
         loop = time.perf_counter() - t_all
         viz.close()
-        print(f"live log_step: {n} steps, mean {1e6 * per_step.mean():.1f} µs/step "
-              f"(median {1e6 * np.median(per_step):.1f} µs, p99 "
-              f"{1e6 * np.percentile(per_step, 99):.1f} µs, max {1e3 * per_step.max():.2f} ms "
-              f"at a flush), {viz.flushes} flushes, loop {loop:.2f} s")  # fmt: skip
+        print(
+            f"live log_step: {n} steps, mean {1e6 * per_step.mean():.1f} µs/step "
+            f"(median {1e6 * np.median(per_step):.1f} µs, p99 "
+            f"{1e6 * np.percentile(per_step, 99):.1f} µs, max {1e3 * per_step.max():.2f} ms "
+            f"at a flush), {viz.flushes} flushes, loop {loop:.2f} s"
+        )
     return 0
 
 

@@ -9,7 +9,6 @@ the same domain, so a test can talk to the executables it starts and to nothing 
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import subprocess
 import sys
@@ -17,41 +16,18 @@ import tempfile
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
 
-DOMAIN_RANGE = range(10, 100)  # 0-101 are valid on Linux with the default port mapping
-_LOCK_DIR = Path(tempfile.gettempdir()) / "ibrl-ros-domains"
-_held_lock = None  # file object kept open for the life of the process
-
-
-def claim_domain_id() -> int:
-    """Claim a ROS_DOMAIN_ID not held by any other process on this machine."""
-    global _held_lock
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = os.getpid() % len(DOMAIN_RANGE)
-    for i in range(len(DOMAIN_RANGE)):
-        domain = DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)]
-        f = open(_LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held until exit
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            f.close()
-            continue
-        _held_lock = f
-        return domain
-    raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_RANGE}")
+from ibrl_controller.ros_isolation import isolate
 
 
 def isolate_process() -> int:
-    """Set the ROS isolation variables for this process (idempotent); returns the domain."""
-    if "IBRL_TEST_DOMAIN" not in os.environ:
-        domain = claim_domain_id()
-        os.environ["IBRL_TEST_DOMAIN"] = str(domain)
-        os.environ["ROS_DOMAIN_ID"] = str(domain)
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        os.environ["ROS_LOG_DIR"] = tempfile.mkdtemp(prefix="ibrl-ros-log-")
-        os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    return int(os.environ["IBRL_TEST_DOMAIN"])
+    """Pin this test process to loopback, a private domain and a temporary log folder."""
+    os.environ.pop("IBRL_ROS_DOMAIN_ID", None)  # tests never share a user's domain
+    os.environ["ROS_LOG_DIR"] = os.environ.get("IBRL_TEST_LOG_DIR") or tempfile.mkdtemp(
+        prefix="ibrl-test-ros-log-"
+    )
+    os.environ["IBRL_TEST_LOG_DIR"] = os.environ["ROS_LOG_DIR"]
+    return isolate(respect_user_domain=False)
 
 
 def ros_env(**extra: str) -> dict[str, str]:

@@ -218,6 +218,16 @@ def test_split_by_size_lists_every_file_and_reads_in_order(tmp_path, samples):
         assert [m.log_time for m in reader.messages()] == [t for *_, t in many]
 
 
+def test_split_by_duration(tmp_path, samples):
+    many = [
+        (topic, ty, msg, T0 + i * 10_000_000) for i, (topic, ty, msg, _) in enumerate(samples * 3)
+    ]
+    path = write_bag(tmp_path / "dur", many, WriterConfig(max_file_duration_s=0.25))
+    with BagReader(path) as reader:
+        assert len(reader.files) == -(-len(many) // 25)  # 25 messages per 0.25 s file
+        assert reader.message_count == len(many)
+
+
 def test_writer_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="compression"):
         WriterConfig(compression="gzip")
@@ -261,7 +271,7 @@ def test_truncated_bag_is_refused_with_the_recovery_command(tmp_path, samples):
         BagReader(dead)
 
 
-def test_recover_keeps_every_flushed_message_and_says_what_was_lost(tmp_path, samples):
+def test_recover_keeps_every_flushed_message_and_says_what_was_lost(tmp_path, samples, capsys):
     dead = killed_bag(tmp_path, samples, flushed=10)
     with (dead / "live_0.mcap").open("ab") as f:  # files keep their names in a moved bag
         f.write(b"\x06" + (5000).to_bytes(8, "little") + b"torn chunk")  # a half-written record
@@ -278,8 +288,10 @@ def test_recover_keeps_every_flushed_message_and_says_what_was_lost(tmp_path, sa
 
     with Reader(dead) as r:
         assert r.message_count == 10
-    again = recover_bag(dead)
-    assert not again.repaired and again.message_count == 10
+    from ibrl_controller.cli import main
+
+    assert main(["bag", "recover", str(dead)]) == 0
+    assert "intact, 10 messages" in capsys.readouterr().out
 
 
 def test_corrupt_chunk_is_refused_then_skipped_by_recovery(tmp_path, samples):

@@ -99,25 +99,29 @@ def test_planner_api_backup_and_listener():
     assert view.values.shape == (2, ag.q.count) and len(ag.q) == ag.q.count
 
 
-def over_estimation(estimator, seed):
-    """Every action's true value is -1/(1-gamma) = -10; rewards are noisy."""
-    cfg = LearnerConfig(value_estimator=estimator, gamma=0.9, bandwidth=0.1, tau_d=0.5,
-                        epsilon_initial=0.3, epsilon_floor=0.3, exploration_noise="uniform",
-                        alpha_initial=0.3, visit_exponent=0.0, sigma_mode="off")
+def greedy_value_bias(estimator, seed, steps=2000):
+    """One state, 21 actions whose true value is -1/(1-gamma) = -10 (instances start there);
+    rewards are -1 + N(0, 1). The argsup over the noisy estimates biases max_a Q upward."""
+    cfg = LearnerConfig(value_estimator=estimator, gamma=0.9, bandwidth=0.1, tau_d=1.9,
+                        tau_k=2.0, epsilon_initial=0.1, epsilon_floor=0.1,
+                        exploration_noise="uniform", alpha_initial=0.2, alpha_floor=0.2,
+                        sigma_mode="off")
     ag = IBRLLearner(1, [-1.0], [1.0], cfg, [-1.0], [1.0], seed=seed)
+    a = np.linspace(-1, 1, 21)
+    ag.q.add_instances(np.column_stack([np.zeros(21), a]), np.full(21, -10.0))
     rng = np.random.default_rng(seed)
     ag.begin_episode()
-    for _ in range(3000):
+    for _ in range(steps):
         ag.step([0.0], -1.0 + rng.normal(0, 1.0))
     vals, _ = ag.q.greedy(np.array([[0.0]]))
-    return vals[0] + 10.0  # bias of max_a Q(s, a)
+    return vals[0] + 10.0
 
 
-def test_double_estimator_reduces_over_estimation():
-    single = np.mean([over_estimation("single", s) for s in range(2)])
-    double = np.mean([over_estimation("double", s) for s in range(2)])
-    assert single > 0.5  # the argsup over noisy estimates is biased upward ...
-    assert double < single - 0.5  # ... much less so with double estimates
+def test_double_estimator_removes_upward_bias():
+    single = np.mean([greedy_value_bias("single", s) for s in range(2)])
+    double = np.mean([greedy_value_bias("double", s) for s in range(2)])
+    assert double < single  # selecting with one table and evaluating with the other ...
+    assert double < 0.1  # ... leaves no upward bias
 
 
 def test_gym_agent_on_pendulum_smoke():

@@ -50,13 +50,30 @@ def scalars(entity) -> np.ndarray:
 def test_all_expected_entities_are_written(run):
     _, _, report, rrd = run
     expected = {
-        drive.ROAD_CENTRE, drive.ROAD_EDGES, drive.VEHICLE, drive.TRAIL, drive.TRIAL_PATH,
-        drive.TRIAL_LOG, "plots/lateral_offset", "plots/heading_error", "plots/steering/actual",
-        "plots/steering/command", "plots/speed/actual", "plots/speed/target", "plots/reward",
-        "trials/total_reward", "trials/success", "learner/instances", "learner/td_error",
-        "learner/epsilon", "learner/step_time_ms", "planner/updates", "planner/queue_length",
-        "planner/model_error", "planner/budget_used",
-    }  # fmt: skip
+        drive.ROAD_CENTRE,
+        drive.ROAD_EDGES,
+        drive.VEHICLE,
+        drive.TRAIL,
+        drive.TRIAL_PATH,
+        drive.TRIAL_LOG,
+        "plots/lateral_offset",
+        "plots/heading_error",
+        "plots/steering/actual",
+        "plots/steering/command",
+        "plots/speed/actual",
+        "plots/speed/target",
+        "plots/reward",
+        "trials/total_reward",
+        "trials/success",
+        "learner/instances",
+        "learner/td_error",
+        "learner/epsilon",
+        "learner/step_time_ms",
+        "planner/updates",
+        "planner/queue_length",
+        "planner/model_error",
+        "planner/budget_used",
+    }
     assert expected <= set(rrd)
     assert expected <= set(report.entities)
     assert report.missing == [] and report.skipped == []
@@ -129,8 +146,7 @@ def test_trial_results_on_the_trial_timeline(run):
     np.testing.assert_array_equal(total.times("trial"), data.trial["trial"])
     reasons = [str(r) for r in data.trial["termination_reason"]]
     assert "off_road" in reasons and "timeout" in reasons
-    np.testing.assert_array_equal(scalars(rrd["trials/success"]),
-                                  [r == "timeout" for r in reasons])  # fmt: skip
+    np.testing.assert_array_equal(scalars(rrd["trials/success"]), [r == "timeout" for r in reasons])
     log = rrd[drive.TRIAL_LOG]
     levels = [row[0] for row in log.columns["TextLog:level"]]
     assert levels == ["WARN" if r == "off_road" else "INFO" for r in reasons]
@@ -154,8 +170,12 @@ def test_learner_and_planner_statistics(run):
 
 def test_rerun_rrd_verify_accepts_the_recording(run):
     _, _, report, _ = run
-    result = subprocess.run([rerun_executable(), "rrd", "verify", str(report.output)],
-                            capture_output=True, text=True, timeout=60)  # fmt: skip
+    result = subprocess.run(
+        [rerun_executable(), "rrd", "verify", str(report.output)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 0, result.stderr
 
 
@@ -199,8 +219,9 @@ def test_types_come_from_the_bag_when_not_installed(run, tmp_path):
     assert "ibrl_msgs/msg/VehicleState" not in bare.fielddefs
     cols = read_bag(bag, typestore=bare)
     assert cols.counts == counts
-    np.testing.assert_array_equal(cols.topics["/lane/geometry"]["lateral_offset"],
-                                  data.step["lateral_offset"])  # fmt: skip
+    np.testing.assert_array_equal(
+        cols.topics["/lane/geometry"]["lateral_offset"], data.step["lateral_offset"]
+    )
     with pytest.raises(BagReadError, match="cannot open bag"):
         read_bag(tmp_path / "no_such_bag")
     with pytest.raises(ValueError, match="no column layout"):

@@ -40,23 +40,45 @@ def drive_loop(viz: LiveViz, data) -> None:
     for i in range(len(s["sim_time"])):
         t, k, n = float(s["sim_time"][i]), int(s["trial"][i]), int(s["step"][i])
         viz.log_step(
-            t, k, n, x=s["x"][i], y=s["y"][i], heading=s["heading"][i], speed=s["speed"][i],
-            lateral_offset=s["lateral_offset"][i], heading_error=s["heading_error"][i],
-            steering=s["steering_angle"][i], steering_command=s["steering_command"][i],
-            reward=None if n == 0 else s["reward"][i], target_speed=s["target_speed"][i],
-        )  # fmt: skip
+            t,
+            k,
+            n,
+            x=s["x"][i],
+            y=s["y"][i],
+            heading=s["heading"][i],
+            speed=s["speed"][i],
+            lateral_offset=s["lateral_offset"][i],
+            heading_error=s["heading_error"][i],
+            steering=s["steering_angle"][i],
+            steering_command=s["steering_command"][i],
+            reward=None if n == 0 else s["reward"][i],
+            target_speed=s["target_speed"][i],
+        )
         if i % 10 == 0:
             viz.log_learner(t, k, instances=i, td_error=0.1 * i, epsilon=0.1, step_time=1e-4)
             viz.log_planner(t, updates=2 * i, queue_length=3, model_error=0.2, budget_used=0.5)
         last_of_trial = i + 1 == len(s["sim_time"]) or s["trial"][i + 1] != k
         if last_of_trial:
             j = ends[k]
-            viz.log_trial(k, t, float(tr["total_reward"][j]), str(tr["termination_reason"][j]),
-                          steps=int(tr["steps"][j]), duration=float(tr["duration"][j]))  # fmt: skip
+            viz.log_trial(
+                k,
+                t,
+                float(tr["total_reward"][j]),
+                str(tr["termination_reason"][j]),
+                steps=int(tr["steps"][j]),
+                duration=float(tr["duration"][j]),
+            )
             X, Q = synthetic_memory(200, seed=k)
             viz.log_q_memory(X, Q, Q_FEATURES, (0, 1, 3), sim_time=t, trial=k)
-            viz.log_policy_slice(synthetic_greedy, (0, 1), ((-2, 2), (-0.5, 0.5)),
-                                 np.zeros(3), sim_time=t, trial=k, resolution=16)  # fmt: skip
+            viz.log_policy_slice(
+                synthetic_greedy,
+                (0, 1),
+                ((-2, 2), (-0.5, 0.5)),
+                np.zeros(3),
+                sim_time=t,
+                trial=k,
+                resolution=16,
+            )
 
 
 @pytest.fixture(scope="module")
@@ -77,8 +99,12 @@ def scalars(entity) -> np.ndarray:
 def test_live_save_writes_a_verified_recording(live):
     data, viz, _, _, tmp = live
     assert viz.flushes >= len(data.step["sim_time"]) // 50
-    result = subprocess.run([rerun_executable(), "rrd", "verify", str(tmp / "live.rrd")],
-                            capture_output=True, text=True, timeout=60)  # fmt: skip
+    result = subprocess.run(
+        [rerun_executable(), "rrd", "verify", str(tmp / "live.rrd")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 0, result.stderr
 
 
@@ -99,8 +125,12 @@ def test_live_steps_arrive_in_batches_with_every_value(live):
 def test_live_matches_the_bag_conversion(live):
     """Same drive, two paths (per-step calls with batched flushes vs one bag): same entities."""
     _, _, rrd, from_bag, _ = live
-    for name in ("plots/lateral_offset", "plots/heading_error", "plots/speed/target",
-                 "trials/total_reward"):  # fmt: skip
+    for name in (
+        "plots/lateral_offset",
+        "plots/heading_error",
+        "plots/speed/target",
+        "trials/total_reward",
+    ):
         np.testing.assert_allclose(scalars(rrd[name]), scalars(from_bag[name]), err_msg=name)
     for name in (drive.TRAIL, drive.TRIAL_PATH):
         assert rrd[name].rows == from_bag[name].rows, name
@@ -139,8 +169,18 @@ def test_live_refuses_bad_arguments(tmp_path, monkeypatch):
 def test_live_close_is_idempotent_and_flushes_the_tail(tmp_path):
     viz = LiveViz(mode="save", path=tmp_path / "tail.rrd", flush_steps=1000, flush_interval=60)
     for i in range(7):
-        viz.log_step(0.05 * i, 0, i, x=i, y=0.0, heading=0.0, speed=1.0, lateral_offset=0.1 * i,
-                     heading_error=0.0, steering=0.0)  # fmt: skip
+        viz.log_step(
+            0.05 * i,
+            0,
+            i,
+            x=i,
+            y=0.0,
+            heading=0.0,
+            speed=1.0,
+            lateral_offset=0.1 * i,
+            heading_error=0.0,
+            steering=0.0,
+        )
     assert viz.flushes == 0  # still buffered
     viz.close()
     viz.close()

@@ -48,8 +48,9 @@ def test_colormap_endpoints_and_clipping():
 def test_q_memory_points3d_in_the_chosen_axes_coloured_by_q(tmp_path):
     X, Q = synthetic_memory(300, seed=5)
     axes = (0, 1, 3)
-    out, rrd = record(tmp_path / "m.rrd",
-                      lambda rec: qviz.log_q_memory(rec, X, Q, Q_FEATURES, axes, 2.5, trial=4))  # fmt: skip
+    out, rrd = record(
+        tmp_path / "m.rrd", lambda rec: qviz.log_q_memory(rec, X, Q, Q_FEATURES, axes, 2.5, trial=4)
+    )
     points = rrd["q/memory"]
     assert points.rows == 1
     np.testing.assert_allclose(points.times("sim_time"), [2.5])
@@ -67,9 +68,10 @@ def test_q_memory_points3d_in_the_chosen_axes_coloured_by_q(tmp_path):
 
 def test_q_memory_two_axes_gives_points2d_and_fixed_q_range(tmp_path):
     X, Q = synthetic_memory(50, seed=6)
-    _, rrd = record(tmp_path / "m2.rrd",
-                    lambda rec: qviz.log_q_memory(rec, X, Q, ["e", "psi"], (0, 1), 1.0,
-                                                  q_range=(-1e6, 1e6)))  # fmt: skip
+    _, rrd = record(
+        tmp_path / "m2.rrd",
+        lambda rec: qviz.log_q_memory(rec, X, Q, ["e", "psi"], (0, 1), 1.0, q_range=(-1e6, 1e6)),
+    )
     positions = np.array(rrd["q/memory"].columns["Points2D:positions"][0])
     assert positions.shape == (50, 2)
     colors = unpack_rgb(rrd["q/memory"].columns["Points2D:colors"][0])
@@ -104,9 +106,21 @@ def test_policy_slice_images_and_tensors_match_the_greedy_function(tmp_path):
 
     fixed = np.array([0.0, 0.0, 0.025])
     ranges = ((-2.0, 2.0), (-0.4, 0.4))
-    sl, rrd = record(tmp_path / "p.rrd", lambda rec: qviz.log_policy_slice(
-        rec, greedy, (0, 1), ranges, fixed, 3.0, trial=2, resolution=(20, 12),
-        axis_names=Q_FEATURES[:3], action_names=["steering"]))  # fmt: skip
+    sl, rrd = record(
+        tmp_path / "p.rrd",
+        lambda rec: qviz.log_policy_slice(
+            rec,
+            greedy,
+            (0, 1),
+            ranges,
+            fixed,
+            3.0,
+            trial=2,
+            resolution=(20, 12),
+            axis_names=Q_FEATURES[:3],
+            action_names=["steering"],
+        ),
+    )
     assert len(calls) == 1 and calls[0].shape == (240, 3)  # one batched call
     np.testing.assert_array_equal(calls[0][:, 2], 0.025)  # other features held fixed
     assert sl.q.shape == (12, 20) and sl.actions.shape == (12, 20, 1)
@@ -138,12 +152,13 @@ def test_policy_slice_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="ranges"):
         qviz.log_policy_slice(rec, synthetic_greedy, (0, 1), ((1, -1), (0, 1)), np.zeros(3))
     with pytest.raises(ValueError, match="q must have shape"):
-        qviz.log_policy_slice(rec, lambda s: (np.zeros(len(s)), np.zeros(3)), (0, 1), good,
-                              np.zeros(3))  # fmt: skip
+        qviz.log_policy_slice(
+            rec, lambda s: (np.zeros(len(s)), np.zeros(3)), (0, 1), good, np.zeros(3)
+        )
     with pytest.raises(ValueError, match="non-finite"):
-        qviz.log_policy_slice(rec, lambda s: (np.zeros(len(s)), np.full(len(s), np.inf)),
-                              (0, 1), good, np.zeros(3))  # fmt: skip
+        qviz.log_policy_slice(
+            rec, lambda s: (np.zeros(len(s)), np.full(len(s), np.inf)), (0, 1), good, np.zeros(3)
+        )
     with pytest.raises(ValueError, match="axis_names"):
-        qviz.log_policy_slice(rec, synthetic_greedy, (0, 1), good, np.zeros(3),
-                              axis_names=["e"])  # fmt: skip
+        qviz.log_policy_slice(rec, synthetic_greedy, (0, 1), good, np.zeros(3), axis_names=["e"])
     rec.disconnect()

@@ -173,3 +173,41 @@ class ControllerCore:
     def safe_command() -> tuple[float, float]:
         """Fallback when input is missing, stale or bad: steer straight, coast."""
         return 0.0, 0.0
+
+
+NODE_NAME = "ibrl_controller_node"
+NODE_ONLY_KEYS = (
+    "checkpoint_path",
+    "checkpoint_period",
+    "load_checkpoint",
+    "state_timeout",
+    "stats_period",
+    "publish_transitions",
+)
+
+
+def controller_config_from_params(params: dict[str, Any]) -> ControllerConfig:
+    """ControllerConfig from ROS-style parameters (`learner.<name>` keys for the learner);
+    the node's own keys are ignored; an unknown key or bad value raises ValueError naming it."""
+    own, learner = {}, {}
+    for key, value in params.items():
+        if key.startswith("learner."):
+            learner[key[len("learner.") :]] = value
+        elif key not in NODE_ONLY_KEYS:
+            own[key] = value
+    own["learner"] = LearnerConfig.from_dict(learner)
+    return ControllerConfig.from_dict(own)
+
+
+def load_controller_config(path, overrides: dict[str, Any] | None = None) -> ControllerConfig:
+    """The controller section of a ROS parameter file (config/ibrl_controller.yaml)."""
+    import yaml
+
+    with open(path, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh) or {}
+    try:
+        params = dict(data[NODE_NAME]["ros__parameters"])
+    except (KeyError, TypeError):
+        raise ValueError(f"{path}: expected '{NODE_NAME}: ros__parameters: ...'") from None
+    params.update(overrides or {})
+    return controller_config_from_params(params)

@@ -27,8 +27,9 @@ def log_world_frame(rec: rr.RecordingStream) -> None:
 
 def _series(origin: str, name: str, contents: Sequence[str] | None = None) -> rrb.TimeSeriesView:
     """A time series view showing the whole recording (not a window around the cursor)."""
-    whole = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(),
-                          end=rrb.TimeRangeBoundary.infinite())  # fmt: skip
+    whole = rrb.TimeRange(
+        start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+    )
     return rrb.TimeSeriesView(
         origin=origin,
         contents=list(contents) if contents else "$origin/**",

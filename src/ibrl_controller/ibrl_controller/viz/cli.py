@@ -22,15 +22,25 @@ def register(subparsers) -> None:
     p.add_argument("bag", type=Path, help="rosbag2 bag folder (metadata.yaml + .mcap)")
     p.add_argument("-o", "--output", type=Path, help="output .rrd (default: <bag>.rrd)")
     view = p.add_mutually_exclusive_group()
-    view.add_argument("--open", action="store_true",
-                      help="open the recording in the native viewer (needs a display)")
-    view.add_argument("--serve", action="store_true",
-                      help="serve the web viewer on 127.0.0.1 and print its URL (Ctrl-C stops)")
+    view.add_argument(
+        "--open",
+        action="store_true",
+        help="open the recording in the native viewer (needs a display)",
+    )
+    view.add_argument(
+        "--serve",
+        action="store_true",
+        help="serve the web viewer on 127.0.0.1 and print its URL (Ctrl-C stops)",
+    )
     p.add_argument("--web-port", type=int, default=None, help="web viewer port (default: free)")
     p.add_argument("--grpc-port", type=int, default=None, help="gRPC port (default: free)")
-    p.add_argument("--trail-every", type=int, default=TRAIL_EVERY,
-                   help="steps between trail rows (default: %(default)s)")
-    p.set_defaults(func=run)  # fmt: skip
+    p.add_argument(
+        "--trail-every",
+        type=int,
+        default=TRAIL_EVERY,
+        help="steps between trail rows (default: %(default)s)",
+    )
+    p.set_defaults(func=run)
 
 
 def default_output(bag: Path) -> Path:
@@ -65,8 +75,11 @@ def _open_native(rrd: Path) -> int:
     from ibrl_controller.viz.live import has_display, rerun_executable
 
     if not has_display():
-        print("note: no display (DISPLAY/WAYLAND_DISPLAY unset), not opening the native "
-              f"viewer; use --serve, or open it elsewhere: rerun {rrd}", file=sys.stderr)  # fmt: skip
+        print(
+            "note: no display (DISPLAY/WAYLAND_DISPLAY unset), not opening the native "
+            f"viewer; use --serve, or open it elsewhere: rerun {rrd}",
+            file=sys.stderr,
+        )
         return 0
     subprocess.Popen([rerun_executable(), str(rrd)], start_new_session=True)
     return 0

@@ -1,7 +1,7 @@
 """Bag -> Rerun recording (`.rrd`), columnar: one `send_columns` per entity and topic.
 
-    report = convert_bag("bags/run1", "run1.rrd")
-    report.missing   # expected topics the bag lacks; what is there is still converted
+report = convert_bag("bags/run1", "run1.rrd")
+report.missing   # expected topics the bag lacks; what is there is still converted
 """
 
 from __future__ import annotations
@@ -73,8 +73,9 @@ def convert_bag(
     t0 = time.perf_counter()
     cols = read_bag(bag, topics)
     t1 = time.perf_counter()
-    report = ConvertReport(output=out, counts=cols.counts, missing=cols.missing,
-                           skipped=cols.skipped)  # fmt: skip
+    report = ConvertReport(
+        output=out, counts=cols.counts, missing=cols.missing, skipped=cols.skipped
+    )
     rec = drive.new_recording(app_id, recording_name or Path(bag).name)
     rec.save(out, default_blueprint=default_blueprint())
     try:

@@ -47,17 +47,19 @@ LANE_PLOTS = {
 }
 COMMAND_PLOTS = {
     "steering_angle": (f"{PLOTS}/steering/command", "steering command [rad]", (255, 127, 14)),
-    "acceleration": (f"{PLOTS}/acceleration/command", "acceleration command [m/s²]",
-                     (255, 127, 14)),
-}  # fmt: skip
+    "acceleration": (
+        f"{PLOTS}/acceleration/command",
+        "acceleration command [m/s²]",
+        (255, 127, 14),
+    ),
+}
 REWARD_PLOTS = {"reward": (f"{PLOTS}/reward", "reward", (44, 160, 44))}
 TRIAL_PLOTS = {
     "total_reward": (f"{TRIALS}/total_reward", "total reward", (44, 160, 44)),
     "duration": (f"{TRIALS}/duration", "duration [s]", (31, 119, 180)),
-    "rms_lateral_error": (f"{TRIALS}/rms_lateral_error", "RMS lateral error [m]",
-                          (214, 39, 40)),
+    "rms_lateral_error": (f"{TRIALS}/rms_lateral_error", "RMS lateral error [m]", (214, 39, 40)),
     "success": (f"{TRIALS}/success", "success (timeout = 1)", (23, 190, 207)),
-}  # fmt: skip
+}
 LEARNER_PLOTS = {
     "instance_count": (f"{LEARNER}/instances", "instances", (31, 119, 180)),
     "td_error": (f"{LEARNER}/td_error", "TD error E", (214, 39, 40)),
@@ -153,10 +155,18 @@ def send_road(
     strips = [_as_xy(centre, "centre"), _as_xy(left, "left"), _as_xy(right, "right")]
     if closed:
         strips = [np.vstack([s, s[:1]]) for s in strips]
-    log_at(rec, ROAD_CENTRE, rr.LineStrips2D([strips[0]], colors=[style.centre_colour],
-                                             radii=0.15), sim_time)  # fmt: skip
-    log_at(rec, ROAD_EDGES, rr.LineStrips2D(strips[1:], colors=[style.road_colour], radii=0.25),
-           sim_time)  # fmt: skip
+    log_at(
+        rec,
+        ROAD_CENTRE,
+        rr.LineStrips2D([strips[0]], colors=[style.centre_colour], radii=0.15),
+        sim_time,
+    )
+    log_at(
+        rec,
+        ROAD_EDGES,
+        rr.LineStrips2D(strips[1:], colors=[style.road_colour], radii=0.25),
+        sim_time,
+    )
 
 
 def new_recording(app_id: str = "ibrl", recording_name: str | None = None) -> rr.RecordingStream:
@@ -221,12 +231,17 @@ def send_vehicle(
 def log_vehicle_style(rec: rr.RecordingStream, style: DriveStyle | None = None) -> None:
     """Static colours and radii for the vehicle, trail and trial path entities."""
     style = style or DriveStyle()
-    rec.log(VEHICLE, rr.Arrows2D.from_fields(colors=[style.vehicle_colour],
-                                             radii=style.arrow_radius), static=True)  # fmt: skip
-    rec.log(TRAIL, rr.LineStrips2D.from_fields(colors=[style.trail_colour], radii=0.3),
-            static=True)  # fmt: skip
-    rec.log(TRIAL_PATH, rr.LineStrips2D.from_fields(colors=[style.trial_path_colour],
-                                                    radii=0.2), static=True)  # fmt: skip
+    rec.log(
+        VEHICLE,
+        rr.Arrows2D.from_fields(colors=[style.vehicle_colour], radii=style.arrow_radius),
+        static=True,
+    )
+    rec.log(TRAIL, rr.LineStrips2D.from_fields(colors=[style.trail_colour], radii=0.3), static=True)
+    rec.log(
+        TRIAL_PATH,
+        rr.LineStrips2D.from_fields(colors=[style.trial_path_colour], radii=0.2),
+        static=True,
+    )
 
 
 @dataclass
@@ -259,7 +274,9 @@ class TrailBuilder:
             if self._trial is not None and trial[a] != self._trial:
                 done_t.append(self._last_time)
                 done_k.append(self._trial)
-                done_strip.append(self._thin(np.vstack(self._path), 4 * self.style.trail_max_points))
+                done_strip.append(
+                    self._thin(np.vstack(self._path), 4 * self.style.trail_max_points)
+                )
                 self._path, self._count = [], 0
             self._trial = int(trial[a])
             base = np.vstack(self._path) if self._path else np.zeros((0, 2))
@@ -370,6 +387,11 @@ def send_planner(rec: rr.RecordingStream, cols: Mapping[str, np.ndarray]) -> lis
 
 
 ALL_PLOTS = (
-    STATE_PLOTS, LANE_PLOTS, COMMAND_PLOTS, REWARD_PLOTS, TRIAL_PLOTS, LEARNER_PLOTS,
+    STATE_PLOTS,
+    LANE_PLOTS,
+    COMMAND_PLOTS,
+    REWARD_PLOTS,
+    TRIAL_PLOTS,
+    LEARNER_PLOTS,
     PLANNER_PLOTS,
-)  # fmt: skip
+)

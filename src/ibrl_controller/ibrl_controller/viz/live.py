@@ -76,9 +76,15 @@ def start_web_server(
     web_port = web_port or free_port()
     grpc_port = grpc_port or free_port()
     cmd = [
-        rerun_executable(), "--serve-web", "--bind", LOCALHOST,
-        "--web-viewer-port", str(web_port), "--port", str(grpc_port),
-    ]  # fmt: skip
+        rerun_executable(),
+        "--serve-web",
+        "--bind",
+        LOCALHOST,
+        "--web-viewer-port",
+        str(web_port),
+        "--port",
+        str(grpc_port),
+    ]
     if rrd is not None:
         cmd.append(str(rrd))
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -89,12 +95,16 @@ def start_web_server(
             raise RuntimeError(f"rerun --serve-web exited with {proc.returncode}: {err[-500:]}")
         if all(_accepts(LOCALHOST, p) for p in (web_port, grpc_port)):
             proc.stderr.close()
-            return (proc, web_viewer_url(web_port, grpc_port),
-                    f"rerun+http://{LOCALHOST}:{grpc_port}/proxy")  # fmt: skip
+            return (
+                proc,
+                web_viewer_url(web_port, grpc_port),
+                f"rerun+http://{LOCALHOST}:{grpc_port}/proxy",
+            )
         time.sleep(0.05)
     proc.terminate()
-    raise RuntimeError(f"rerun --serve-web did not listen on ports {web_port}/{grpc_port} "
-                       f"within {timeout} s")  # fmt: skip
+    raise RuntimeError(
+        f"rerun --serve-web did not listen on ports {web_port}/{grpc_port} within {timeout} s"
+    )
 
 
 def _accepts(host: str, port: int) -> bool:
@@ -162,8 +172,10 @@ class LiveViz:
         if flush_interval <= 0 or flush_steps < 1:
             raise ValueError("flush_interval must be > 0 and flush_steps >= 1")
         if mode == "spawn" and not has_display():
-            raise RuntimeError("mode 'spawn': no display (DISPLAY/WAYLAND_DISPLAY unset); "
-                               "use mode 'serve' (web viewer) or 'save'")  # fmt: skip
+            raise RuntimeError(
+                "mode 'spawn': no display (DISPLAY/WAYLAND_DISPLAY unset); "
+                "use mode 'serve' (web viewer) or 'save'"
+            )
         self.mode, self.path = mode, None if path is None else Path(path)
         self.flush_interval, self.flush_steps = float(flush_interval), int(flush_steps)
         self.style = style or drive.DriveStyle()
@@ -192,12 +204,32 @@ class LiveViz:
         self._target = _Buffer(("sim_time", "trial", "target_speed"))
         self._command = _Buffer(("sim_time", "trial", "steering_angle"))
         self._reward = _Buffer(("sim_time", "trial", "reward"))
-        self._trials = _Buffer(("sim_time", "trial", "total_reward", "termination_reason",
-                                "steps", "duration", "rms_lateral_error"))  # fmt: skip
-        self._learner = _Buffer(("sim_time", "trial", "instance_count", "td_error", "epsilon",
-                                 "alpha", "q_estimate", "step_time"))  # fmt: skip
-        self._planner = _Buffer(("sim_time", "updates", "queue_length", "model_error",
-                                 "budget_used"))  # fmt: skip
+        self._trials = _Buffer(
+            (
+                "sim_time",
+                "trial",
+                "total_reward",
+                "termination_reason",
+                "steps",
+                "duration",
+                "rms_lateral_error",
+            )
+        )
+        self._learner = _Buffer(
+            (
+                "sim_time",
+                "trial",
+                "instance_count",
+                "td_error",
+                "epsilon",
+                "alpha",
+                "q_estimate",
+                "step_time",
+            )
+        )
+        self._planner = _Buffer(
+            ("sim_time", "updates", "queue_length", "model_error", "budget_used")
+        )
         self._last_flush = time.monotonic()
         self.steps_logged = 0
         self.flushes = 0
@@ -252,13 +284,19 @@ class LiveViz:
     ) -> None:
         """Learner statistics (as LearnerStats): instance count, TD error E, ε, α, Q(s,a) and
         the wall time of the learning step [s]."""
-        self._learner.append(sim_time, trial, instances, td_error, epsilon, alpha, q_estimate,
-                             step_time)  # fmt: skip
+        self._learner.append(
+            sim_time, trial, instances, td_error, epsilon, alpha, q_estimate, step_time
+        )
 
     def log_planner(
-        self, sim_time: float, *, updates: int, queue_length: int, model_error: float,
+        self,
+        sim_time: float,
+        *,
+        updates: int,
+        queue_length: int,
+        model_error: float,
         budget_used: float,
-    ) -> None:  # fmt: skip
+    ) -> None:
         """Planner statistics (as PlannerStats)."""
         self._planner.append(sim_time, updates, queue_length, model_error, budget_used)
 
@@ -276,8 +314,9 @@ class LiveViz:
         rms_lateral_error: float = float("nan"),
     ) -> None:
         """A finished trial (as TrialResult); flushes, so the viewer shows it at once."""
-        self._trials.append(sim_time, trial, total_reward, termination_reason, steps, duration,
-                            rms_lateral_error)  # fmt: skip
+        self._trials.append(
+            sim_time, trial, total_reward, termination_reason, steps, duration, rms_lateral_error
+        )
         self.flush()
 
     def log_road(
@@ -304,8 +343,9 @@ class LiveViz:
         q_range: tuple[float, float] | None = None,
     ) -> dict[str, np.ndarray]:
         """The instance memory as a point cloud coloured by Q (qviz.log_q_memory)."""
-        return qviz.log_q_memory(self.rec, X, Q, axis_names, axes, sim_time, trial=trial,
-                                 q_range=q_range)  # fmt: skip
+        return qviz.log_q_memory(
+            self.rec, X, Q, axis_names, axes, sim_time, trial=trial, q_range=q_range
+        )
 
     def log_policy_slice(
         self,
@@ -319,8 +359,9 @@ class LiveViz:
         **kwargs,
     ) -> qviz.PolicySlice:
         """The greedy policy and max Q over a 2-D state slice (qviz.log_policy_slice)."""
-        return qviz.log_policy_slice(self.rec, greedy_fn, grid_axes, ranges, fixed_state,
-                                     sim_time, trial=trial, **kwargs)  # fmt: skip
+        return qviz.log_policy_slice(
+            self.rec, greedy_fn, grid_axes, ranges, fixed_state, sim_time, trial=trial, **kwargs
+        )
 
     # -- sending ----------------------------------------------------------------------------
 

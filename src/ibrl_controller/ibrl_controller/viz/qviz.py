@@ -26,12 +26,24 @@ Q_MEMORY = "q/memory"
 Q_POLICY = "q/policy"
 
 # Colour maps as anchor colours, linearly interpolated (viridis; a blue-white-red diverging map).
-VIRIDIS = np.array([
-    (68, 1, 84), (71, 44, 122), (59, 81, 139), (44, 113, 142), (33, 144, 141),
-    (39, 173, 129), (92, 200, 99), (170, 220, 50), (253, 231, 37),
-], dtype=np.float64)  # fmt: skip
-DIVERGING = np.array([(59, 76, 192), (141, 176, 254), (221, 221, 221), (244, 154, 123),
-                      (180, 4, 38)], dtype=np.float64)  # fmt: skip
+VIRIDIS = np.array(
+    [
+        (68, 1, 84),
+        (71, 44, 122),
+        (59, 81, 139),
+        (44, 113, 142),
+        (33, 144, 141),
+        (39, 173, 129),
+        (92, 200, 99),
+        (170, 220, 50),
+        (253, 231, 37),
+    ],
+    dtype=np.float64,
+)
+DIVERGING = np.array(
+    [(59, 76, 192), (141, 176, 254), (221, 221, 221), (244, 154, 123), (180, 4, 38)],
+    dtype=np.float64,
+)
 
 
 def colormap(values: np.ndarray, vmin: float, vmax: float, anchors=VIRIDIS) -> np.ndarray:
@@ -107,17 +119,22 @@ def log_q_memory(
     log_at(
         rec,
         f"{entity}/axes",
-        arrows(origins=np.tile(lo, (len(axes), 1)), vectors=vectors, labels=labels,
-               colors=[(220, 220, 220)]),
+        arrows(
+            origins=np.tile(lo, (len(axes), 1)),
+            vectors=vectors,
+            labels=labels,
+            colors=[(220, 220, 220)],
+        ),
         time,
         trial,
-    )  # fmt: skip
+    )
     legend = (
         f"**Instance memory**: {len(Q)} instances in ({', '.join(names)}).\n\n"
         f"Colour: Q from {qmin:.4g} (purple) to {qmax:.4g} (yellow)."
     )
-    log_at(rec, f"{entity}/legend", rr.TextDocument(legend, media_type="text/markdown"),
-           time, trial)  # fmt: skip
+    log_at(
+        rec, f"{entity}/legend", rr.TextDocument(legend, media_type="text/markdown"), time, trial
+    )
     return {"positions": positions, "colors": colors}
 
 
@@ -145,8 +162,9 @@ def policy_grid(
         raise ValueError(f"fixed_state: expected a (ds >= 2,) vector, got shape {base.shape}")
     i, j = (int(a) for a in grid_axes)
     if i == j or not (0 <= i < base.size and 0 <= j < base.size):
-        raise ValueError(f"grid_axes: expected two distinct indices in [0, {base.size}), "
-                         f"got {tuple(grid_axes)}")  # fmt: skip
+        raise ValueError(
+            f"grid_axes: expected two distinct indices in [0, {base.size}), got {tuple(grid_axes)}"
+        )
     if len(ranges) != 2 or any(len(r) != 2 or not r[0] < r[1] for r in ranges):
         raise ValueError(f"ranges: expected ((lo, hi), (lo, hi)) with lo < hi, got {ranges}")
     w, h = (resolution, resolution) if np.isscalar(resolution) else resolution
@@ -205,12 +223,12 @@ def log_policy_slice(
     feature = [f"s[{k}]" for k in range(len(np.asarray(fixed_state)))]
     if axis_names is not None:
         if len(axis_names) != len(feature):
-            raise ValueError(f"axis_names: expected {len(feature)} names (the state features), "
-                             f"got {len(axis_names)}")  # fmt: skip
+            raise ValueError(
+                f"axis_names: expected {len(feature)} names (the state features), "
+                f"got {len(axis_names)}"
+            )
         feature = list(axis_names)
-    actions_named = list(action_names) if action_names is not None else [
-        f"a{k}" for k in range(da)
-    ]
+    actions_named = list(action_names) if action_names is not None else [f"a{k}" for k in range(da)]
     if len(actions_named) != da:
         raise ValueError(f"action_names: expected {da} names, got {len(actions_named)}")
     limits = (
@@ -226,14 +244,23 @@ def log_policy_slice(
     qmin, qmax = _value_range(q, q_range, "q_range")
     xi, yj = (feature[int(a)] for a in grid_axes)
     log_at(rec, f"{entity}/q", rr.Image(colormap(q_grid, qmin, qmax)), time, trial)
-    log_at(rec, f"{entity}/q_values",
-           rr.Tensor(q_grid.astype(np.float32), dim_names=[yj, xi]), time, trial)  # fmt: skip
+    log_at(
+        rec,
+        f"{entity}/q_values",
+        rr.Tensor(q_grid.astype(np.float32), dim_names=[yj, xi]),
+        time,
+        trial,
+    )
     for k, name in enumerate(actions_named):
         image = colormap(a_grid[:, :, k], -limits[k], limits[k], DIVERGING)
         log_at(rec, f"{entity}/greedy/{name}", rr.Image(image), time, trial)
-    log_at(rec, f"{entity}/greedy_values",
-           rr.Tensor(a_grid.astype(np.float32), dim_names=[yj, xi, "action"]),
-           time, trial)  # fmt: skip
+    log_at(
+        rec,
+        f"{entity}/greedy_values",
+        rr.Tensor(a_grid.astype(np.float32), dim_names=[yj, xi, "action"]),
+        time,
+        trial,
+    )
     fixed = ", ".join(
         f"{feature[k]}={v:.3g}"
         for k, v in enumerate(np.asarray(fixed_state, dtype=np.float64))
@@ -244,10 +271,12 @@ def log_policy_slice(
         f"{x[-1]:.3g} (right); rows {yj} from {y[0]:.3g} (top) to {y[-1]:.3g} (bottom).\n\n"
         f"Fixed: {fixed or '(none)'}.\n\n"
         f"max_a Q: {qmin:.4g} (purple) to {qmax:.4g} (yellow). Greedy "
-        + ", ".join(f"{n}: -{lim:.3g} (blue) to +{lim:.3g} (red)"
-                    for n, lim in zip(actions_named, limits))  # fmt: skip
+        + ", ".join(
+            f"{n}: -{lim:.3g} (blue) to +{lim:.3g} (red)" for n, lim in zip(actions_named, limits)
+        )
         + "."
     )
-    log_at(rec, f"{entity}/legend", rr.TextDocument(legend, media_type="text/markdown"),
-           time, trial)  # fmt: skip
+    log_at(
+        rec, f"{entity}/legend", rr.TextDocument(legend, media_type="text/markdown"), time, trial
+    )
     return PolicySlice(x=x, y=y, q=q_grid, actions=a_grid)

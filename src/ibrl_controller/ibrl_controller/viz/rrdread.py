@@ -1,8 +1,8 @@
 """Read a `.rrd` back into per-entity columns (for tests and quick inspection).
 
-    data = read_rrd("run.rrd")
-    data["plots/lateral_offset"].columns["Scalars:scalars"]   # one list of values per row
-    data["plots/lateral_offset"].times("sim_time")            # (rows,) seconds
+data = read_rrd("run.rrd")
+data["plots/lateral_offset"].columns["Scalars:scalars"]   # one list of values per row
+data["plots/lateral_offset"].times("sim_time")            # (rows,) seconds
 """
 
 from __future__ import annotations

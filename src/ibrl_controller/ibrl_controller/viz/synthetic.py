@@ -165,23 +165,57 @@ def synthesize_drive(
 
 
 _STEP_KEYS = (
-    "sim_time", "trial", "step", "x", "y", "heading", "speed", "yaw_rate", "steering_angle",
-    "steering_command", "reward", "lateral_offset", "heading_error", "curvature",
-    "target_speed", "arc_length",
-)  # fmt: skip
+    "sim_time",
+    "trial",
+    "step",
+    "x",
+    "y",
+    "heading",
+    "speed",
+    "yaw_rate",
+    "steering_angle",
+    "steering_command",
+    "reward",
+    "lateral_offset",
+    "heading_error",
+    "curvature",
+    "target_speed",
+    "arc_length",
+)
 _TRIAL_KEYS = (
-    "sim_time", "trial", "total_reward", "duration", "steps", "termination_reason",
-    "rms_lateral_error", "distance", "target_speed",
-)  # fmt: skip
+    "sim_time",
+    "trial",
+    "total_reward",
+    "duration",
+    "steps",
+    "termination_reason",
+    "rms_lateral_error",
+    "distance",
+    "target_speed",
+)
 
 
 def _append_step(cols, t, k, i, s, e, psi, v, delta, command, reward, kappa, v_set, road):
     s_wrapped = float(np.mod(s, road.length))
     x, y, tangent = road.pose_at(s_wrapped, e)
     values = (
-        t, k, i, x, y, float(np.angle(np.exp(1j * (tangent + psi)))), v,
-        v / 2.7 * np.tan(delta), delta, command, reward, e, psi, kappa, v_set, s_wrapped,
-    )  # fmt: skip
+        t,
+        k,
+        i,
+        x,
+        y,
+        float(np.angle(np.exp(1j * (tangent + psi)))),
+        v,
+        v / 2.7 * np.tan(delta),
+        delta,
+        command,
+        reward,
+        e,
+        psi,
+        kappa,
+        v_set,
+        s_wrapped,
+    )
     for key, value in zip(_STEP_KEYS, values):
         cols[key].append(value)
 
@@ -233,9 +267,7 @@ def write_bag(
     messages = _messages(drive, store)
     counts: dict[str, int] = {}
     with Writer(Path(path), version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {
-            t: writer.add_connection(t, DEFAULT_TOPICS[t], typestore=store) for t in chosen
-        }
+        conns = {t: writer.add_connection(t, DEFAULT_TOPICS[t], typestore=store) for t in chosen}
         stream = sorted(
             (stamp, order, topic, msg)
             for order, (topic, stamp, msg) in enumerate(messages)
@@ -243,14 +275,19 @@ def write_bag(
         )
         for stamp, _, topic, msg in stream:
             data = store.serialize_cdr(msg, DEFAULT_TOPICS[topic])
-            writer.write(conns[topic], int(round(stamp * 1e9)), data)
+            writer.write(conns[topic], round(stamp * 1e9), data)
             counts[topic] = counts.get(topic, 0) + 1
     return counts
 
 
 _BASE_DEFAULTS = {"string": "", "bool": False, "float32": 0.0, "float64": 0.0}
-_DTYPES = {"float32": np.float32, "float64": np.float64, "bool": np.bool_, "byte": np.uint8,
-           "char": np.uint8}  # fmt: skip
+_DTYPES = {
+    "float32": np.float32,
+    "float64": np.float64,
+    "bool": np.bool_,
+    "byte": np.uint8,
+    "char": np.uint8,
+}
 
 
 def _default(store, node):
@@ -293,7 +330,7 @@ def _messages(drive: Drive, store) -> list[tuple[str, float, object]]:
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
 
     def header(t: float):
-        ns = int(round(t * 1e9))
+        ns = round(t * 1e9)
         return Header(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id="map")
 
     r = drive.road
@@ -302,14 +339,23 @@ def _messages(drive: Drive, store) -> list[tuple[str, float, object]]:
             "/sim/road",
             0.0,
             T["ibrl_msgs/msg/Road"](
-                header=header(0.0), track=r.track, closed=True, length=r.length,
-                spacing=r.spacing, lane_width=r.lane_width, road_half_width=r.road_half_width,
-                arc_length=r.arc_length, centre_x=r.centre[:, 0].copy(),
-                centre_y=r.centre[:, 1].copy(), left_x=r.left[:, 0].copy(),
-                left_y=r.left[:, 1].copy(), right_x=r.right[:, 0].copy(),
-                right_y=r.right[:, 1].copy(), curvature=r.curvature,
+                header=header(0.0),
+                track=r.track,
+                closed=True,
+                length=r.length,
+                spacing=r.spacing,
+                lane_width=r.lane_width,
+                road_half_width=r.road_half_width,
+                arc_length=r.arc_length,
+                centre_x=r.centre[:, 0].copy(),
+                centre_y=r.centre[:, 1].copy(),
+                left_x=r.left[:, 0].copy(),
+                left_y=r.left[:, 1].copy(),
+                right_x=r.right[:, 0].copy(),
+                right_y=r.right[:, 1].copy(),
+                curvature=r.curvature,
             ),
-        )  # fmt: skip
+        )
     ]
     s = drive.step
     VS, LG = T["ibrl_msgs/msg/VehicleState"], T["ibrl_msgs/msg/LaneGeometry"]
@@ -320,69 +366,137 @@ def _messages(drive: Drive, store) -> list[tuple[str, float, object]]:
     for i in range(len(s["sim_time"])):
         t, k, n = float(s["sim_time"][i]), int(s["trial"][i]), int(s["step"][i])
         out.append(("/clock", t, Clock(clock=header(t).stamp)))
-        out.append((
-            "/vehicle/state", t,
-            VS(header=header(t), trial=k, step=n, x=float(s["x"][i]), y=float(s["y"][i]),
-               heading=float(s["heading"][i]), speed=float(s["speed"][i]),
-               yaw_rate=float(s["yaw_rate"][i]), lateral_velocity=0.0,
-               steering_angle=float(s["steering_angle"][i]), acceleration=0.0),
-        ))  # fmt: skip
-        out.append((
-            "/lane/geometry", t,
-            LG(header=header(t), trial=k, step=n, track=drive.road.track,
-               arc_length=float(s["arc_length"][i]), track_length=drive.road.length,
-               lateral_offset=float(s["lateral_offset"][i]),
-               heading_error=float(s["heading_error"][i]), lane_width=drive.road.lane_width,
-               road_half_width=drive.road.road_half_width,
-               target_speed=float(s["target_speed"][i]), curvature=float(s["curvature"][i]),
-               preview_distance=empty, preview_curvature=empty),
-        ))  # fmt: skip
-        out.append((
-            "/vehicle/command", t,
-            VC(header=header(t), trial=k, step=n,
-               steering_angle=float(s["steering_command"][i]), acceleration=0.0),
-        ))  # fmt: skip
+        out.append(
+            (
+                "/vehicle/state",
+                t,
+                VS(
+                    header=header(t),
+                    trial=k,
+                    step=n,
+                    x=float(s["x"][i]),
+                    y=float(s["y"][i]),
+                    heading=float(s["heading"][i]),
+                    speed=float(s["speed"][i]),
+                    yaw_rate=float(s["yaw_rate"][i]),
+                    lateral_velocity=0.0,
+                    steering_angle=float(s["steering_angle"][i]),
+                    acceleration=0.0,
+                ),
+            )
+        )
+        out.append(
+            (
+                "/lane/geometry",
+                t,
+                LG(
+                    header=header(t),
+                    trial=k,
+                    step=n,
+                    track=drive.road.track,
+                    arc_length=float(s["arc_length"][i]),
+                    track_length=drive.road.length,
+                    lateral_offset=float(s["lateral_offset"][i]),
+                    heading_error=float(s["heading_error"][i]),
+                    lane_width=drive.road.lane_width,
+                    road_half_width=drive.road.road_half_width,
+                    target_speed=float(s["target_speed"][i]),
+                    curvature=float(s["curvature"][i]),
+                    preview_distance=empty,
+                    preview_curvature=empty,
+                ),
+            )
+        )
+        out.append(
+            (
+                "/vehicle/command",
+                t,
+                VC(
+                    header=header(t),
+                    trial=k,
+                    step=n,
+                    steering_angle=float(s["steering_command"][i]),
+                    acceleration=0.0,
+                ),
+            )
+        )
         if n > 0:
-            out.append((
-                "/sim/reward", t,
-                RW(header=header(t), trial=k, step=n, reward=float(s["reward"][i]),
-                   terminal=bool(terminal[i])),
-            ))  # fmt: skip
+            out.append(
+                (
+                    "/sim/reward",
+                    t,
+                    RW(
+                        header=header(t),
+                        trial=k,
+                        step=n,
+                        reward=float(s["reward"][i]),
+                        terminal=bool(terminal[i]),
+                    ),
+                )
+            )
     tr = drive.trial
     TR = T["ibrl_msgs/msg/TrialResult"]
     for i in range(len(tr["trial"])):
         t = float(tr["sim_time"][i])
-        out.append((
-            "/sim/trial_result", t,
-            TR(header=header(t), trial=int(tr["trial"][i]), track=drive.road.track,
-               dynamics="simple", target_speed=float(tr["target_speed"][i]),
-               total_reward=float(tr["total_reward"][i]), duration=float(tr["duration"][i]),
-               steps=int(tr["steps"][i]), termination_reason=str(tr["termination_reason"][i]),
-               rms_lateral_error=float(tr["rms_lateral_error"][i]),
-               distance=float(tr["distance"][i])),
-        ))  # fmt: skip
+        out.append(
+            (
+                "/sim/trial_result",
+                t,
+                TR(
+                    header=header(t),
+                    trial=int(tr["trial"][i]),
+                    track=drive.road.track,
+                    dynamics="simple",
+                    target_speed=float(tr["target_speed"][i]),
+                    total_reward=float(tr["total_reward"][i]),
+                    duration=float(tr["duration"][i]),
+                    steps=int(tr["steps"][i]),
+                    termination_reason=str(tr["termination_reason"][i]),
+                    rms_lateral_error=float(tr["rms_lateral_error"][i]),
+                    distance=float(tr["distance"][i]),
+                ),
+            )
+        )
     ls, ps = drive.learner, drive.planner
     LS, PS = T["ibrl_msgs/msg/LearnerStats"], T["ibrl_msgs/msg/PlannerStats"]
     for i in range(len(ls["sim_time"])):
         t = float(ls["sim_time"][i])
-        out.append((
-            "/ibrl/stats", t,
-            LS(header=header(t), trial=int(ls["trial"][i]), step=int(ls["step"][i]),
-               instance_count=int(ls["instance_count"][i]),
-               instance_capacity=int(ls["instance_capacity"][i]),
-               epsilon=float(ls["epsilon"][i]), alpha=float(ls["alpha"][i]),
-               td_error=float(ls["td_error"][i]), q_estimate=float(ls["q_estimate"][i]),
-               step_time=float(ls["step_time"][i]), mode="learn"),
-        ))  # fmt: skip
-        out.append((
-            "/ibrl/planner/stats", t,
-            PS(header=header(t), strategy="prioritized_sweeping",
-               transitions=int(ps["transitions"][i]), rejected=int(ps["rejected"][i]),
-               updates=int(ps["updates"][i]),
-               updates_last_step=int(ps["updates_last_step"][i]),
-               queue_length=int(ps["queue_length"][i]), model_error=float(ps["model_error"][i]),
-               budget_used=float(ps["budget_used"][i])),
-        ))  # fmt: skip
+        out.append(
+            (
+                "/ibrl/stats",
+                t,
+                LS(
+                    header=header(t),
+                    trial=int(ls["trial"][i]),
+                    step=int(ls["step"][i]),
+                    instance_count=int(ls["instance_count"][i]),
+                    instance_capacity=int(ls["instance_capacity"][i]),
+                    epsilon=float(ls["epsilon"][i]),
+                    alpha=float(ls["alpha"][i]),
+                    td_error=float(ls["td_error"][i]),
+                    q_estimate=float(ls["q_estimate"][i]),
+                    step_time=float(ls["step_time"][i]),
+                    mode="learn",
+                ),
+            )
+        )
+        out.append(
+            (
+                "/ibrl/planner/stats",
+                t,
+                PS(
+                    header=header(t),
+                    strategy="prioritized_sweeping",
+                    transitions=int(ps["transitions"][i]),
+                    rejected=int(ps["rejected"][i]),
+                    updates=int(ps["updates"][i]),
+                    updates_last_step=int(ps["updates_last_step"][i]),
+                    queue_length=int(ps["queue_length"][i]),
+                    model_error=float(ps["model_error"][i]),
+                    budget_used=float(ps["budget_used"][i]),
+                ),
+            )
+        )
     return out
 
 
@@ -439,10 +553,19 @@ def write_demo_recording(
     for k in range(1, n_trials, 2):
         t, n = float(data.trial["sim_time"][k]), int(len(X) * (k + 1) / n_trials)
         qviz.log_q_memory(rec, X[:n], Q[:n], Q_FEATURES, (0, 1, 3), t, trial=k)
-        qviz.log_policy_slice(rec, synthetic_greedy, (0, 1), ((-2.5, 2.5), (-0.5, 0.5)),
-                              np.array([0.0, 0.0, 0.0]), t, trial=k, resolution=(96, 64),
-                              axis_names=Q_FEATURES[:3], action_names=["steering"],
-                              action_limits=[0.5])  # fmt: skip
+        qviz.log_policy_slice(
+            rec,
+            synthetic_greedy,
+            (0, 1),
+            ((-2.5, 2.5), (-0.5, 0.5)),
+            np.array([0.0, 0.0, 0.0]),
+            t,
+            trial=k,
+            resolution=(96, 64),
+            axis_names=Q_FEATURES[:3],
+            action_names=["steering"],
+            action_limits=[0.5],
+        )
     rec.flush()
     rec.disconnect()
     return Path(rrd)

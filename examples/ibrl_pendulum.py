@@ -1,0 +1,79 @@
+"""Train the IBRL learner on Gymnasium's Pendulum-v1 (continuous state and action).
+
+    .venv/bin/python examples/ibrl_pendulum.py --episodes 60 --seed 0
+    .venv/bin/python examples/ibrl_pendulum.py --set gamma=0.95 --set value_estimator=single
+
+Prints the return of every training episode (a random policy gets about -1200 per episode),
+then the mean return of greedy evaluation episodes (no learning) and the learner's counters.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
+
+import gymnasium as gym  # noqa: E402
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from ibrl_controller.learner import IBRLAgent, LearnerConfig  # noqa: E402
+
+# Settings used for the result in docs/learner.md (the rest are the library defaults).
+PENDULUM = {
+    "gamma": 0.95,
+    "bandwidth": 0.12,
+    "tau_d": 0.6,
+    "max_instances": 20000,
+    "alpha_initial": 0.5,
+    "epsilon_initial": 0.3,
+    "epsilon_decay": 0.05,
+    "exploration_sigma": 0.5,
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--eval-episodes", type=int, default=10)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a LearnerConfig field (YAML value), repeatable")
+    ap.add_argument("--save", type=Path, help="save the trained learner here (.npz)")
+    args = ap.parse_args()
+
+    overrides = dict(PENDULUM)
+    for item in args.set:
+        key, _, value = item.partition("=")
+        overrides[key] = yaml.safe_load(value)
+    cfg = LearnerConfig.from_dict(overrides)
+    env = gym.make("Pendulum-v1")
+    agent = IBRLAgent.from_env(env, cfg, seed=args.seed)
+    t0 = time.perf_counter()
+
+    def report(i: int, ret: float) -> None:
+        q = agent.learner.q
+        print(f"episode {i + 1:4d}  return {ret:9.1f}  instances {q.count:6d}  "
+              f"epsilon {agent.learner.epsilon:.3f}", flush=True)
+
+    returns = agent.train(env, args.episodes, seed=args.seed, callback=report)
+    train_s = time.perf_counter() - t0
+    evals = agent.evaluate(env, args.eval_episodes, seed=10_000 + args.seed)
+    last10 = float(np.mean(returns[-10:]))
+    print(f"training: {args.episodes} episodes in {train_s:.0f} s; mean of the last 10: "
+          f"{last10:.1f}")
+    print(f"greedy evaluation over {args.eval_episodes} episodes: mean {np.mean(evals):.1f}, "
+          f"min {np.min(evals):.1f}, max {np.max(evals):.1f}")
+    summary = agent.learner.summary()
+    print(json.dumps({k: v for k, v in summary.items() if k != "sigma_diag"}, default=float))
+    if args.save:
+        agent.learner.save(args.save)
+        print(f"saved to {args.save}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,81 @@
+"""Evaluate a controller on every track x speed, against the hand-coded baseline (no ROS).
+
+Each cell runs the same seeded trials for both controllers, so their rewards compare
+trial for trial.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from highway_sim.handcoded import HandcodedController
+from highway_sim.simulator import SimConfig, Simulator
+from ibrl_controller.training import run_trial
+
+
+class HandcodedAgent:
+    """The hand-coded controller with the begin_trial/step interface of ControllerCore."""
+
+    def __init__(self):
+        self.controller = HandcodedController()
+
+    def begin_trial(self) -> None:
+        pass
+
+    def step(self, obs, reward=0.0, terminal=False, truncated=False):
+        return (0.0, 0.0) if terminal else self.controller.command(obs)
+
+
+@dataclass
+class CellResult:
+    track: str
+    speed: float
+    dynamics: str
+    mean_reward: float
+    completed: float  # share of trials that did not leave the road
+    rms_lateral_error: float
+    handcoded_reward: float
+    handcoded_completed: float
+
+    @property
+    def ratio(self) -> float:
+        """Cost relative to the hand-coded controller (1 = as good; lower is better)."""
+        return self.mean_reward / self.handcoded_reward if self.handcoded_reward else float("nan")
+
+
+def _run_cell(agent, config: SimConfig, track: str, speed: float, trials: int, seed: int):
+    sim = Simulator(config.replace(track=track, speed=speed), seed=seed)
+    return [run_trial(sim, agent, track, speed) for _ in range(trials)]
+
+
+def evaluate(
+    agent,
+    tracks: Sequence[str],
+    speeds: Sequence[float],
+    dynamics: str = "simple",
+    trials: int = 2,
+    seed: int = 1000,
+    config: SimConfig | None = None,
+) -> list[CellResult]:
+    config = dataclasses.replace(config or SimConfig(), dynamics=dynamics)
+    baseline = HandcodedAgent()
+    cells = []
+    for track in tracks:
+        for speed in speeds:
+            ours = _run_cell(agent, config, track, speed, trials, seed)
+            ref = _run_cell(baseline, config, track, speed, trials, seed)
+            cells.append(
+                CellResult(
+                    track, float(speed), dynamics,
+                    float(np.mean([s.total_reward for s in ours])),
+                    float(np.mean([s.termination_reason != "off_road" for s in ours])),
+                    float(np.mean([s.rms_lateral_error for s in ours])),
+                    float(np.mean([s.total_reward for s in ref])),
+                    float(np.mean([s.termination_reason != "off_road" for s in ref])),
+                )
+            )  # fmt: skip
+    return cells

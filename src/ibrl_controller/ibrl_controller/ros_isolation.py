@@ -1,0 +1,51 @@
+"""Keep ROS 2 traffic on this machine and away from other runs (tests, a demo, a user's).
+
+`isolate()` sets, for this process and the children it starts:
+  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   no DDS packet leaves loopback (Kilted ignores
+                                            ROS_LOCALHOST_ONLY)
+  ROS_DOMAIN_ID                             one no other process here holds (a lock file),
+                                            unless the user chose one
+  ROS_LOG_DIR                               a temporary folder, unless set
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import tempfile
+from pathlib import Path
+
+DOMAIN_RANGE = range(10, 100)  # valid ids on Linux with the default port mapping are 0-101
+_LOCK_DIR = Path(tempfile.gettempdir()) / "ibrl-ros-domains"
+_held_locks: list = []  # lock files stay open (held) for the life of the process
+
+
+def claim_domain_id() -> int:
+    """A ROS_DOMAIN_ID that no other process on this machine holds."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = os.getpid() % len(DOMAIN_RANGE)
+    for i in range(len(DOMAIN_RANGE)):
+        domain = DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)]
+        f = open(_LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held until exit
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.close()
+            continue
+        _held_locks.append(f)
+        return domain
+    raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_RANGE}")
+
+
+def isolate(respect_user_domain: bool = True) -> int:
+    """Set the isolation variables in os.environ (idempotent); returns the domain id."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if "IBRL_CLAIMED_DOMAIN" not in os.environ:
+        user = os.environ.get("IBRL_ROS_DOMAIN_ID") if respect_user_domain else None
+        domain = int(user) if user else claim_domain_id()
+        os.environ["IBRL_CLAIMED_DOMAIN"] = str(domain)
+        os.environ["ROS_DOMAIN_ID"] = str(domain)
+    if not os.environ.get("ROS_LOG_DIR"):
+        os.environ["ROS_LOG_DIR"] = tempfile.mkdtemp(prefix="ibrl-ros-log-")
+    os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    return int(os.environ["IBRL_CLAIMED_DOMAIN"])
