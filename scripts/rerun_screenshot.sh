@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Screenshot of a Rerun recording in the web viewer, rendered by headless Chromium.
 #
-#   scripts/rerun_screenshot.sh RECORDING.rrd OUT.png [WAIT_SECONDS=25] [WIDTHxHEIGHT=1600x1000]
+#   scripts/rerun_screenshot.sh RECORDING.rrd OUT.png [WAIT_SECONDS=60] [WIDTHxHEIGHT=1600x1000]
 #
 # Serves the recording with `rerun --serve-web` bound to 127.0.0.1 on free ports, opens the web
 # viewer in headless Chromium (WebGL through SwiftShader, no GPU needed), waits WAIT_SECONDS of
@@ -17,7 +17,7 @@ if [ $# -lt 2 ]; then
 fi
 rrd=$(realpath "$1")
 out=$(realpath -m "$2")
-wait_s=${3:-25}
+wait_s=${3:-60}
 size=${4:-1600x1000}
 chrome=${CHROMIUM:-chromium}
 [ -f "$rrd" ] || { echo "no recording at $rrd" >&2; exit 2; }

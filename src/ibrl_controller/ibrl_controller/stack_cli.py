@@ -24,6 +24,23 @@ def register(subparsers) -> None:
     p.add_argument("--load", default="", help="start from this learner checkpoint")
     p.set_defaults(func=cmd_train)
 
+    p = subparsers.add_parser("run", help="run the whole stack as ROS 2 nodes for N trials")
+    _add_run_args(p)
+    _add_stack_args(p)
+    p.set_defaults(func=cmd_run)
+
+    p = subparsers.add_parser(
+        "demo", help="train on the default track through ROS, evaluate, record, visualise"
+    )
+    p.add_argument("--trials", type=int, default=60)
+    p.add_argument("--trial-time", type=float, default=60.0)
+    p.add_argument("--track", default="oval")
+    p.add_argument("--speed", type=float, default=25.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--runs-dir", default="runs")
+    p.add_argument("--bags-dir", default=str(REPO / "bags"))
+    p.set_defaults(func=cmd_demo)
+
     p = subparsers.add_parser("eval", help="evaluate a checkpoint on every track and speed")
     p.add_argument("checkpoint", help="learner checkpoint (learner.npz of a run folder)")
     p.add_argument("--config", default=str(DEFAULT_CONTROLLER_CONFIG))
@@ -50,6 +67,16 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--name", default="", help="run folder suffix (default: the verb)")
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a controller parameter, e.g. -p learner.gamma=0.95")  # fmt: skip
+
+
+def _add_stack_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sim-config", default=str(DEFAULT_SIM_CONFIG))
+    p.add_argument("--no-record", dest="record", action="store_false",
+                   help="do not start the recorder")  # fmt: skip
+    p.add_argument("--bags-dir", default=str(REPO / "bags"))
+    p.add_argument("--load", default="", help="start the controller from this checkpoint")
+    p.add_argument("--timeout", type=float, default=0.0,
+                   help="[s] stop after this wall time (0 = none)")  # fmt: skip
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -148,6 +175,155 @@ def handcoded_reference(sim_config, tracks, speeds, trials: int = 2) -> float:
             res = _run_cell(HandcodedAgent(), sim_config, track, speed, trials, seed=12345)
             rewards += [s.total_reward for s in res]
     return float(sum(rewards) / len(rewards))
+
+
+# ---- run (the ROS 2 stack) --------------------------------------------------------------
+def cmd_run(args) -> int:
+    from highway_sim.simulator import SimConfig
+    from ibrl_controller import run_folder
+    from ibrl_controller.controller import load_controller_config
+
+    overrides = parse_overrides(args.param)
+    config = load_controller_config(args.config, overrides)  # fails early on a bad value
+    run_dir = run_folder.make_run_dir(args.runs_dir, args.name or "run")
+    sim_config = SimConfig(track=args.tracks[0], speed=args.speeds[0], dynamics=args.dynamics,
+                           max_trial_time=args.trial_time, seed=args.seed)  # fmt: skip
+    bag_name = run_dir.name
+    run_folder.write_config(run_dir, controller=config, simulator=sim_config, mode="ros",
+                            bag=str(Path(args.bags_dir) / bag_name))  # fmt: skip
+    rows, ok = run_stack(args, overrides, run_dir, bag_name)
+    if rows:
+        finish_run(run_dir, rows, sim_config, args.tracks, args.speeds)
+    if args.record:
+        console.print(f"  bag: {Path(args.bags_dir) / bag_name}")
+    return 0 if ok else 1
+
+
+def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list[dict], bool]:
+    """Start the stack, show progress until the last trial, stop it; (trial rows, clean)."""
+    import time
+
+    from ibrl_controller.stack import Stack, StackMonitor, StackSpec
+
+    spec = StackSpec(
+        trials=args.trials, tracks=args.tracks, speeds=args.speeds, dynamics=args.dynamics,
+        trial_time=args.trial_time, seed=args.seed, order=args.order,
+        controller_config=args.config, controller_params=overrides, sim_config=args.sim_config,
+        record=args.record, bag_dir=args.bags_dir, bag_name=bag_name,
+        checkpoint=str(run_dir / "learner.npz"), load_checkpoint=args.load,
+    )  # fmt: skip
+    stack = Stack(spec, run_dir)
+    rows: list[dict] = []
+    stats = {"instances": 0, "step_time": 0.0}
+    t_start = time.monotonic()
+    with _progress() as progress:
+        task = progress.add_task("ros stack", total=args.trials, info="starting nodes")
+
+        def on_trial(msg):
+            rows.append({
+                "trial": msg.trial, "track": msg.track, "dynamics": msg.dynamics,
+                "target_speed": msg.target_speed, "total_reward": msg.total_reward,
+                "duration": msg.duration, "steps": msg.steps,
+                "termination_reason": msg.termination_reason,
+                "rms_lateral_error": msg.rms_lateral_error, "distance": msg.distance,
+                "instances": stats["instances"], "wall_time": round(time.monotonic() - t_start, 3),
+            })  # fmt: skip
+            steps = sum(r["steps"] for r in rows)
+            rate = steps / max(time.monotonic() - t_start, 1e-9)
+            progress.update(task, advance=1, info=(
+                f"trial {msg.trial} {msg.termination_reason:8s} reward {msg.total_reward:9.4f} "
+                f"instances {stats['instances']:6d} {rate:5.0f} steps/s"))  # fmt: skip
+
+        def on_stats(msg):
+            stats["instances"], stats["step_time"] = msg.instance_count, msg.step_time
+
+        monitor = StackMonitor(on_trial, on_stats)
+        ok = True
+        try:
+            stack.start(wait_recorder=lambda: _wait_for_node(monitor, "recorder", 15.0))
+            while len(rows) < args.trials:
+                monitor.spin_once(0.1)
+                dead = stack.dead()
+                if dead:
+                    console.print(f"[red]{dead[0].name} node exited "
+                                  f"(code {dead[0].proc.returncode}); log: {dead[0].log}")
+                    ok = False
+                    break
+                if args.timeout and time.monotonic() - t_start > args.timeout:
+                    console.print(f"[yellow]timeout after {args.timeout:g} s")
+                    break
+        except KeyboardInterrupt:
+            console.print("[yellow]interrupted: stopping the stack")
+            ok = False
+        finally:
+            monitor.close()
+            codes = stack.stop()
+    bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
+    if bad:
+        console.print(f"[red]nodes exited with errors: {bad} (logs in {run_dir})")
+        ok = False
+    return rows, ok
+
+
+def _wait_for_node(monitor, name_part: str, timeout: float) -> bool:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        monitor.spin_once(0.05)
+        if any(name_part in n for n in monitor.node.get_node_names()):
+            return True
+    return False
+
+
+# ---- demo ---------------------------------------------------------------------------------
+def cmd_demo(args) -> int:
+    """Train through ROS on the default track, evaluate, convert the bag to Rerun."""
+    run_args = argparse.Namespace(
+        config=str(DEFAULT_CONTROLLER_CONFIG), tracks=[args.track], speeds=[args.speed],
+        order="cycle", dynamics="simple", trials=args.trials, trial_time=args.trial_time,
+        seed=args.seed, runs_dir=args.runs_dir, name="demo", param=[],
+        sim_config=str(DEFAULT_SIM_CONFIG), record=True, bags_dir=args.bags_dir, load="",
+        timeout=0.0,
+    )  # fmt: skip
+    console.rule("[bold]1/3 training through ROS 2 (lockstep), recording every topic")
+    from highway_sim.simulator import SimConfig
+    from ibrl_controller import run_folder
+
+    run_dir = run_folder.make_run_dir(args.runs_dir, "demo")
+    bag = Path(args.bags_dir) / run_dir.name
+    sim_config = SimConfig(track=args.track, speed=args.speed, max_trial_time=args.trial_time,
+                           seed=args.seed)  # fmt: skip
+    run_folder.write_config(run_dir, simulator=sim_config, mode="demo", bag=str(bag))
+    rows, ok = run_stack(run_args, {}, run_dir, run_dir.name)
+    if not rows:
+        console.print("[red]no trial finished; see the logs in " + str(run_dir))
+        return 1
+    finish_run(run_dir, rows, sim_config, [args.track], [args.speed])
+
+    console.rule("[bold]2/3 evaluating the learned policy (greedy, headless)")
+    from ibrl_controller.controller import ControllerCore, load_controller_config
+    from ibrl_controller.evaluation import evaluate
+    from ibrl_controller.learner import IBRLLearner
+
+    core = ControllerCore(load_controller_config(DEFAULT_CONTROLLER_CONFIG, {"mode": "evaluate"}),
+                          IBRLLearner.load(run_dir / "learner.npz"))  # fmt: skip
+    cells = evaluate(core, [args.track], [args.speed], trials=3,
+                     config=SimConfig(max_trial_time=args.trial_time))  # fmt: skip
+    print_eval_table(cells, f"greedy policy after {len(rows)} trials")
+
+    console.rule("[bold]3/3 Rerun recording of the bag")
+    from ibrl_controller.viz.convert import convert_bag
+
+    rrd = run_dir / "demo.rrd"
+    report = convert_bag(bag, rrd)
+    for note in report.notes:
+        console.print(f"  note: {note}")
+    console.print(
+        f"[bold]demo done[/]\n  run folder: {run_dir}\n  bag: {bag}\n  rerun: {rrd} "
+        f"(open with: rerun {rrd})\n  plot: {run_dir / 'learning_curve.png'}"
+    )
+    return 0 if ok else 1
 
 
 # ---- eval -------------------------------------------------------------------------------

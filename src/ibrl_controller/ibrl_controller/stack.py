@@ -1,0 +1,163 @@
+"""Run the whole stack as ROS 2 nodes in separate processes, and watch it.
+
+    recorder_node (optional)  -> bags/<name>/        started first, so it sees every topic
+    highway_sim_node          lockstep, the trial schedule, max_trials = N
+    ibrl_controller_node      the learner (+ the planner composed in the same process)
+
+The executables are found as `ros2 run` finds them (ament index prefix, lib/<pkg>/<exe>).
+This process runs a monitor node that follows /sim/trial_result and /ibrl/stats for the
+progress display, and stops the stack (SIGINT, then SIGKILL after a grace period) when the
+N-th trial ends, on Ctrl-C, or when a node dies.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ibrl_controller.ros_isolation import isolate
+
+
+def ros2_run_argv(pkg: str, exe: str) -> list[str]:
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(pkg)) / "lib" / pkg / exe
+    if not path.is_file():
+        raise FileNotFoundError(f"{pkg}/{exe} not found at {path}: run scripts/setup.sh")
+    return [str(path)]
+
+
+def ros_args(params_file: str | Path | None, params: dict) -> list[str]:
+    argv = ["--ros-args"]
+    if params_file:
+        argv += ["--params-file", str(params_file)]
+    for name, value in params.items():
+        argv += ["-p", f"{name}:={_ros_value(value)}"]
+    return argv
+
+
+def _ros_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ",".join(_ros_value(v) for v in value) + "]"
+    if isinstance(value, str):
+        return f"'{value}'" if value else "''"
+    return repr(value)
+
+
+@dataclass
+class StackSpec:
+    trials: int
+    tracks: list[str]
+    speeds: list[float]
+    dynamics: str = "simple"
+    trial_time: float = 200.0
+    seed: int = 0
+    order: str = "cycle"
+    controller_config: str = ""
+    controller_params: dict = field(default_factory=dict)
+    sim_config: str = ""
+    record: bool = True
+    bag_dir: str = "bags"
+    bag_name: str = ""
+    checkpoint: str = ""  # where the controller saves its learner
+    load_checkpoint: str = ""
+    mode: str = "lockstep"
+
+
+@dataclass
+class StackProcess:
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+
+class Stack:
+    """Starts the processes of a StackSpec; `stop()` ends them all."""
+
+    def __init__(self, spec: StackSpec, log_dir: Path):
+        self.spec = spec
+        self.log_dir = log_dir
+        self.processes: list[StackProcess] = []
+        self.domain = isolate()
+
+    def _start(self, name: str, argv: list[str]) -> None:
+        log = self.log_dir / f"{name}.log"
+        fh = open(log, "w")  # noqa: SIM115 - closed with the process
+        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=dict(os.environ))
+        self.processes.append(StackProcess(name, proc, log))
+
+    def start(self, wait_recorder: Callable[[], bool] | None = None) -> None:
+        s = self.spec
+        if s.record:
+            self._start("recorder", ros2_run_argv("ibrl_controller", "recorder_node") + ros_args(
+                None, {"output_dir": s.bag_dir, "bag_name": s.bag_name}))  # fmt: skip
+            if wait_recorder:
+                wait_recorder()
+        controller = {"seed": s.seed, "checkpoint_path": s.checkpoint,
+                      "load_checkpoint": s.load_checkpoint, **s.controller_params}  # fmt: skip
+        self._start("controller", ros2_run_argv("ibrl_controller", "ibrl_controller_node")
+                    + ros_args(s.controller_config, controller))  # fmt: skip
+        sim = {"mode": s.mode, "max_trials": s.trials, "schedule_tracks": s.tracks,
+               "schedule_speeds": [float(v) for v in s.speeds], "schedule_order": s.order,
+               "track": s.tracks[0], "speed": float(s.speeds[0]), "dynamics": s.dynamics,
+               "max_trial_time": float(s.trial_time), "seed": s.seed}  # fmt: skip
+        self._start("sim", ros2_run_argv("highway_sim", "highway_sim_node")
+                    + ros_args(s.sim_config, sim))  # fmt: skip
+
+    def dead(self) -> list[StackProcess]:
+        return [p for p in self.processes if p.proc.poll() is not None]
+
+    def stop(self, grace: float = 15.0) -> dict[str, int]:
+        """SIGINT in reverse start order (the recorder last, so it gets everything)."""
+        for p in reversed(self.processes):
+            if p.proc.poll() is None:
+                p.proc.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + grace
+            while p.proc.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+            if p.proc.poll() is None:
+                p.proc.kill()
+                p.proc.wait()
+        return {p.name: p.proc.returncode for p in self.processes}
+
+
+class StackMonitor:
+    """In-process node: trial results and learner statistics for the progress display."""
+
+    def __init__(self, on_trial: Callable, on_stats: Callable | None = None):
+        import rclpy
+
+        from highway_sim.sim_node import STATE_QOS
+        from ibrl_msgs.msg import LearnerStats, TrialResult
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("ibrl_stack_monitor", context=self.context)
+        self.node.create_subscription(TrialResult, "/sim/trial_result", on_trial, STATE_QOS)
+        if on_stats:
+            self.node.create_subscription(LearnerStats, "/ibrl/stats", on_stats, STATE_QOS)
+        from rclpy.executors import SingleThreadedExecutor
+
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def topic_types(self) -> dict[str, list[str]]:
+        return dict(self.node.get_topic_names_and_types())
+
+    def spin_once(self, timeout: float = 0.1) -> None:
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.remove_node(self.node)
+        self.node.destroy_node()
+        self.executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=self.context)
