@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-MESSAGES_PER_STEP = 5.2  # clock, state, lane, command, reward + stats every 10 steps
+MESSAGES_PER_STEP = 4.9  # clock, state, lane, command, reward, stats; early trials end sooner
 
 
 def main() -> int:
