@@ -22,9 +22,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
 
 STATE_DIM = 4
 CLOCK = time.perf_counter  # --cpu-time: time.thread_time (robust on a shared, busy machine)
@@ -73,10 +73,12 @@ def memory_per_instance(learner: IBRLLearner) -> float:
     mem = learner.q.memory
     b = mem.nbytes_per_instance() * mem.capacity
     idx = learner.q.index
-    if getattr(idx, "tree", None) is not None:
-        b += idx.tree.data.nbytes + idx.tree.indices.nbytes + idx.tree_ids.nbytes
-        b += idx.tree_live.nbytes + idx.slot_tree_pos.nbytes
-        b += 2 * idx.tree.n / 16 * 64  # ~ nodes (leafsize 16), rough
+    for tree in (getattr(idx, "tree", None), getattr(idx, "tree_y", None)):
+        if tree is not None:  # points, index permutation, ~2n/leafsize nodes of ~ 64 B
+            b += tree.data.nbytes + tree.indices.nbytes + 2 * tree.n / idx.leafsize * 64
+    if hasattr(idx, "tree_ids"):
+        b += idx.tree_ids.nbytes + idx.tree_live.nbytes + idx.tree_lookup.nbytes
+        b += idx.slot_tree_pos.nbytes
     return b / mem.count
 
 
@@ -87,18 +89,26 @@ def main() -> None:
     ap.add_argument("--brute-steps", type=int, default=150, help="timed steps, brute force")
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--k", type=int, default=24)
-    ap.add_argument("--beams", type=int, default=9)
-    ap.add_argument("--cpu-time", action="store_true",
-                    help="time with the thread's CPU clock instead of wall-clock")
+    ap.add_argument("--beams", type=int, default=4, help="refined beams (+ the preferred one)")
+    ap.add_argument(
+        "--cpu-time",
+        action="store_true",
+        help="time with the thread's CPU clock instead of wall-clock",
+    )
     args = ap.parse_args()
     global CLOCK
     if args.cpu_time:
         CLOCK = time.thread_time
 
-    print(f"IBRL step benchmark: 4-D state + 1-D action, k={args.k}, beams={args.beams}, "
-          f"1 core (numpy {np.__version__}), clock: {'thread CPU' if args.cpu_time else 'wall'}")
-    hdr = (f"{'N':>7} | {'median ms':>9} {'p99 ms':>7} {'max ms':>7} | {'brute med':>9} "
-           f"{'brute p99':>9} | {'speed-up':>8} | {'B/inst':>6} | {'cand':>5} {'rebuilds':>8}")
+    print(
+        f"IBRL step benchmark: 4-D state + 1-D action, k={args.k}, beams={args.beams} "
+        f"(+1, after screening {LearnerConfig().screen_points} actions), "
+        f"1 core (numpy {np.__version__}), clock: {'thread CPU' if args.cpu_time else 'wall'}"
+    )
+    hdr = (
+        f"{'N':>7} | {'median ms':>9} {'p99 ms':>7} {'max ms':>7} | {'brute med':>9} "
+        f"{'brute p99':>9} | {'speed-up':>8} | {'B/inst':>6} | {'cand':>5} {'rebuilds':>8}"
+    )
     print(hdr)
     print("-" * len(hdr))
     for n in args.sizes:
@@ -115,8 +125,11 @@ def main() -> None:
         tb = run(bf, args.brute_steps, min(args.warmup, 20), np.random.default_rng(1))
         med, p99, mx = (np.median(t) * 1e3, np.percentile(t, 99) * 1e3, t.max() * 1e3)
         bmed, bp99 = np.median(tb) * 1e3, np.percentile(tb, 99) * 1e3
-        print(f"{n:>7} | {med:>9.3f} {p99:>7.3f} {mx:>7.2f} | {bmed:>9.3f} {bp99:>9.3f} | "
-              f"{bmed / med:>7.1f}x | {bpi:>6.0f} | {cand:>5} {rebuilds:>8}", flush=True)
+        print(
+            f"{n:>7} | {med:>9.3f} {p99:>7.3f} {mx:>7.2f} | {bmed:>9.3f} {bp99:>9.3f} | "
+            f"{bmed / med:>7.1f}x | {bpi:>6.0f} | {cand:>5} {rebuilds:>8}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

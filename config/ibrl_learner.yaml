@@ -17,6 +17,8 @@ alpha_decay: 0.0001  # exponential: a0*exp(-decay*t); harmonic: a0/(1+decay*t)
 alpha_unit: "step"  # step | episode: what t counts
 visit_exponent: 0.5  # per-instance step size alpha_i = alpha(t)/(1+n_i)^p (0: off)
 alpha_instance_floor: 0.02  # per-instance step size never below this
+trace_lambda: 0.0  # eligibility traces: E also updates earlier neighbour sets,
+trace_length: 32  # weighted (gamma*lambda)^age, up to this many steps (0: TD(0))
 
 # epsilon(t): exploration schedule, Figure 1 step (1)
 epsilon_schedule: "exponential"
@@ -29,6 +31,7 @@ exploration_sigma: 0.3  # gaussian: std as a fraction of the action half-range
 
 # kernel regression (Sections 1.2, 1.4)
 bandwidth: 0.15  # initial Sigma = I / bandwidth^2 in scaled units (inputs ~ [-1, 1])
+action_bandwidth: 0.0  # the action dimensions' initial bandwidth (0: = bandwidth)
 tau_k: 2.0  # kernel width [kernel units]; neighbours beyond it are ignored
 k_neighbours: 24  # at most k nearest neighbours within tau_k
 prior_q: 0.0  # Q0: value predicted where no instance lies within tau_k

@@ -5,6 +5,10 @@
 
 Prints the return of every training episode (a random policy gets about -1200 per episode),
 then the mean return of greedy evaluation episodes (no learning) and the learner's counters.
+
+--replay R adds value propagation through the planner-facing API: after each episode, R x (episode
+length) recorded real transitions are backed up again with ``q.backup`` (Dyna-style replay with
+the recorded transitions as the model; the paper's Section 2 uses a learned DBN model instead).
 """
 
 from __future__ import annotations
@@ -17,18 +21,20 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import yaml  # noqa: E402
+import gymnasium as gym
+import numpy as np
+import yaml
 
-from ibrl_controller.learner import IBRLAgent, LearnerConfig  # noqa: E402
+from ibrl_controller.learner import IBRLAgent, LearnerConfig
 
 # Settings used for the result in docs/learner.md (the rest are the library defaults).
 PENDULUM = {
     "gamma": 0.95,
-    "bandwidth": 0.12,
+    "bandwidth": 0.15,  # state dimensions (scaled units)
+    "action_bandwidth": 0.5,  # smoother along the action
     "tau_d": 0.6,
-    "max_instances": 20000,
+    "visit_exponent": 0.0,
+    "trace_lambda": 0.9,
     "alpha_initial": 0.5,
     "epsilon_initial": 0.3,
     "epsilon_decay": 0.05,
@@ -36,13 +42,53 @@ PENDULUM = {
 }
 
 
+def train_with_replay(agent: IBRLAgent, env, args, report) -> list[float]:
+    """Online learning (agent.step) plus, after each episode, backups of recorded transitions."""
+    learner, q = agent.learner, agent.learner.q
+    rng = np.random.default_rng(args.seed + 1)
+    buf: list[tuple[np.ndarray, float, np.ndarray, bool]] = []
+    returns = []
+    for ep in range(args.episodes):
+        obs, _ = env.reset(seed=args.seed + ep)
+        learner.begin_episode()
+        action, ret, done = learner.step(obs, 0.0), 0.0, False
+        while not done:
+            nxt, reward, term, trunc, _ = env.step(action)
+            buf.append((np.concatenate([obs, action]), float(reward), nxt, bool(term)))
+            ret += float(reward)
+            done = term or trunc
+            if done:
+                learner.step(nxt, reward, terminal=term, truncated=not term)
+            else:
+                action = learner.step(nxt, reward)
+            obs = nxt
+        buf = buf[-50_000:]
+        for i in rng.integers(len(buf), size=int(args.replay * 200)):
+            x, r, s2, term = buf[i]
+            q.backup(x, r, s2, terminal=term)
+        returns.append(ret)
+        report(ep, ret)
+    return returns
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--episodes", type=int, default=60)
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a LearnerConfig field (YAML value), repeatable")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a LearnerConfig field (YAML value), repeatable",
+    )
+    ap.add_argument(
+        "--replay",
+        type=float,
+        default=0.0,
+        help="backups of recorded transitions per real step, after each episode",
+    )
     ap.add_argument("--save", type=Path, help="save the trained learner here (.npz)")
     args = ap.parse_args()
 
@@ -57,17 +103,26 @@ def main() -> None:
 
     def report(i: int, ret: float) -> None:
         q = agent.learner.q
-        print(f"episode {i + 1:4d}  return {ret:9.1f}  instances {q.count:6d}  "
-              f"epsilon {agent.learner.epsilon:.3f}", flush=True)
+        print(
+            f"episode {i + 1:4d}  return {ret:9.1f}  instances {q.count:6d}  "
+            f"epsilon {agent.learner.epsilon:.3f}",
+            flush=True,
+        )
 
-    returns = agent.train(env, args.episodes, seed=args.seed, callback=report)
+    if args.replay > 0:
+        returns = train_with_replay(agent, env, args, report)
+    else:
+        returns = agent.train(env, args.episodes, seed=args.seed, callback=report)
     train_s = time.perf_counter() - t0
     evals = agent.evaluate(env, args.eval_episodes, seed=10_000 + args.seed)
     last10 = float(np.mean(returns[-10:]))
-    print(f"training: {args.episodes} episodes in {train_s:.0f} s; mean of the last 10: "
-          f"{last10:.1f}")
-    print(f"greedy evaluation over {args.eval_episodes} episodes: mean {np.mean(evals):.1f}, "
-          f"min {np.min(evals):.1f}, max {np.max(evals):.1f}")
+    print(
+        f"training: {args.episodes} episodes in {train_s:.0f} s; mean of the last 10: {last10:.1f}"
+    )
+    print(
+        f"greedy evaluation over {args.eval_episodes} episodes: mean {np.mean(evals):.1f}, "
+        f"min {np.min(evals):.1f}, max {np.max(evals):.1f}"
+    )
     summary = agent.learner.summary()
     print(json.dumps({k: v for k, v in summary.items() if k != "sigma_diag"}, default=float))
     if args.save:

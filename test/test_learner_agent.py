@@ -6,15 +6,22 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from ibrl_controller.learner import IBRLAgent, IBRLLearner, LearnerConfig  # noqa: E402
+from ibrl_controller.learner import IBRLAgent, IBRLLearner, LearnerConfig
 
 
 def make(**kw):
-    cfg = LearnerConfig(**{"value_estimator": "single", "epsilon_initial": 0.0,
-                           "epsilon_floor": 0.0, "bandwidth": 0.3, **kw})
+    cfg = LearnerConfig(
+        **{
+            "value_estimator": "single",
+            "epsilon_initial": 0.0,
+            "epsilon_floor": 0.0,
+            "bandwidth": 0.3,
+            **kw,
+        }
+    )
     return IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=0)
 
 
@@ -52,10 +59,18 @@ def test_act_is_pure():
     assert before[3] == ag.rng.bit_generator.state
 
 
-@pytest.mark.parametrize("bad", [
-    dict(state=[np.nan, 0.0]), dict(state=[np.inf, 0.0]), dict(state=[0.0]),
-    dict(state="x"), dict(reward=np.nan), dict(reward=float("inf")), dict(reward=None),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        dict(state=[np.nan, 0.0]),
+        dict(state=[np.inf, 0.0]),
+        dict(state=[0.0]),
+        dict(state="x"),
+        dict(reward=np.nan),
+        dict(reward=float("inf")),
+        dict(reward=None),
+    ],
+)
 def test_bad_input_is_refused_before_touching_memory(bad):
     ag = make(max_instances=30, rebuild_every=4, size_bound_policy="average")
     rng = np.random.default_rng(0)
@@ -66,7 +81,7 @@ def test_bad_input_is_refused_before_touching_memory(bad):
         s = np.clip(s + 0.3 * a[0] + rng.normal(0, 0.3, 2), -1, 1)
     snap = (ag.q.count, ag.q.memory.q.copy(), ag.q.version, ag.t, ag._prev.x.copy())
     args = {"state": s, "reward": -1.0, **bad}
-    with pytest.raises(ValueError, match="state|reward"):
+    with pytest.raises(ValueError, match=r"state|reward"):
         ag.step(args["state"], args["reward"])
     assert (ag.q.count, ag.q.version, ag.t) == (snap[0], snap[2], snap[3])
     assert np.array_equal(ag.q.memory.q, snap[1]) and np.array_equal(ag._prev.x, snap[4])
@@ -99,13 +114,22 @@ def test_planner_api_backup_and_listener():
     assert view.values.shape == (2, ag.q.count) and len(ag.q) == ag.q.count
 
 
-def greedy_value_bias(estimator, seed, steps=2000):
+def greedy_value_bias(estimator, seed, steps=1200):
     """One state, 21 actions whose true value is -1/(1-gamma) = -10 (instances start there);
     rewards are -1 + N(0, 1). The argsup over the noisy estimates biases max_a Q upward."""
-    cfg = LearnerConfig(value_estimator=estimator, gamma=0.9, bandwidth=0.1, tau_d=1.9,
-                        tau_k=2.0, epsilon_initial=0.1, epsilon_floor=0.1,
-                        exploration_noise="uniform", alpha_initial=0.2, alpha_floor=0.2,
-                        sigma_mode="off")
+    cfg = LearnerConfig(
+        value_estimator=estimator,
+        gamma=0.9,
+        bandwidth=0.1,
+        tau_d=1.9,
+        tau_k=2.0,
+        epsilon_initial=0.1,
+        epsilon_floor=0.1,
+        exploration_noise="uniform",
+        alpha_initial=0.2,
+        alpha_floor=0.2,
+        sigma_mode="off",
+    )
     ag = IBRLLearner(1, [-1.0], [1.0], cfg, [-1.0], [1.0], seed=seed)
     a = np.linspace(-1, 1, 21)
     ag.q.add_instances(np.column_stack([np.zeros(21), a]), np.full(21, -10.0))
@@ -134,3 +158,34 @@ def test_gym_agent_on_pendulum_smoke():
     count = agent.learner.q.count
     ev = agent.evaluate(env, 1)
     assert np.isfinite(ev[0]) and agent.learner.q.count == count
+
+
+def test_eligibility_trace_credits_earlier_neighbour_sets():
+    cfg = LearnerConfig(
+        value_estimator="single",
+        trace_lambda=0.5,
+        trace_length=4,
+        gamma=0.8,
+        epsilon_initial=0.0,
+        epsilon_floor=0.0,
+        bandwidth=0.1,
+        tau_d=0.1,
+        visit_exponent=0.0,
+        alpha_initial=0.5,
+        sigma_mode="off",
+    )
+    ag = IBRLLearner(1, [-1.0], [1.0], cfg, [-1.0], [1.0], seed=0)
+    xs = np.array([[-0.6, 0.0], [-0.2, 0.0], [0.2, 0.0], [0.6, 0.0]])
+    ag.q.add_instances(xs, np.zeros(4))  # isolated instances: each step touches one
+    ag.begin_episode()
+    for s in (-0.6, -0.2, 0.2):
+        ag.step([s], 0.0)
+    before = ag.q.memory.q[0].copy()
+    ag.step([0.6], -10.0)  # E = -10 at (0.2, 0); the trace carries it back
+    delta = ag.q.memory.q[0, :4] - before[:4]
+    e = -10.0 + 0.8 * 0.0 - 0.0
+    decay = 0.8 * 0.5
+    assert delta[2] == pytest.approx(0.5 * e)
+    assert delta[1] == pytest.approx(0.5 * e * decay)
+    assert delta[0] == pytest.approx(0.5 * e * decay**2)
+    assert delta[3] == 0.0

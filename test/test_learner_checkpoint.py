@@ -6,19 +6,27 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import json  # noqa: E402
+import json
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig  # noqa: E402
-from ibrl_controller.learner import checkpoint as ckpt  # noqa: E402
+from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig
+from ibrl_controller.learner import checkpoint as ckpt
 
 
 def trained(policy="average", estimator="double"):
-    cfg = LearnerConfig(max_instances=60, size_bound_policy=policy, rebuild_every=8,
-                        value_estimator=estimator, scaling="running", scaling_warmup=30,
-                        metric_commit_every=25, metric_commit_tol=0.0, sigma_lr=1.0)
+    cfg = LearnerConfig(
+        max_instances=60,
+        size_bound_policy=policy,
+        rebuild_every=8,
+        value_estimator=estimator,
+        scaling="running",
+        scaling_warmup=30,
+        metric_commit_every=25,
+        metric_commit_tol=0.0,
+        sigma_lr=1.0,
+    )
     ag = IBRLLearner(2, [-1.0], [1.0], cfg, seed=7)
     rng = np.random.default_rng(0)
     run(ag, rng, 150)
@@ -40,8 +48,9 @@ def run(ag, rng, n, actions=None):
     return np.array(out)
 
 
-@pytest.mark.parametrize("policy,estimator", [("average", "double"), ("fifo", "single"),
-                                              ("lru", "clipped")])
+@pytest.mark.parametrize(
+    "policy,estimator", [("average", "double"), ("fifo", "single"), ("lru", "clipped")]
+)
 def test_save_load_identical_and_continues_identically(tmp_path, policy, estimator):
     ag = trained(policy, estimator)
     assert ag.q.count == 60 and ag.q.index.rebuilds > 0
@@ -84,11 +93,11 @@ def test_corrupt_truncated_and_wrong_version_are_refused(tmp_path):
     data = good.read_bytes()
     trunc = tmp_path / "trunc.npz"
     trunc.write_bytes(data[: len(data) // 2])
-    with pytest.raises(CheckpointError, match="trunc.npz"):
+    with pytest.raises(CheckpointError, match=r"trunc\.npz"):
         IBRLLearner.load(trunc)
     garbage = tmp_path / "garbage.npz"
     garbage.write_bytes(b"not a zip file at all" * 10)
-    with pytest.raises(CheckpointError, match="garbage.npz.*corrupt"):
+    with pytest.raises(CheckpointError, match=r"garbage\.npz.*corrupt"):
         IBRLLearner.load(garbage)
     with pytest.raises(CheckpointError, match="no such file"):
         IBRLLearner.load(tmp_path / "missing.npz")

@@ -23,9 +23,18 @@ def test_unknown_key_is_refused_by_name():
 
 @pytest.mark.parametrize(
     "key,value",
-    [("gamma", 1.0), ("tau_d", 5.0), ("k_neighbours", 0), ("alpha_initial", 0.0),
-     ("size_bound_policy", "random"), ("bandwidth", -1.0), ("gamma", float("nan")),
-     ("max_instances", 1.5), ("sigma_min_eig", 0.0), ("gamma", "0.9")],
+    [
+        ("gamma", 1.0),
+        ("tau_d", 5.0),
+        ("k_neighbours", 0),
+        ("alpha_initial", 0.0),
+        ("size_bound_policy", "random"),
+        ("bandwidth", -1.0),
+        ("gamma", float("nan")),
+        ("max_instances", 1.5),
+        ("sigma_min_eig", 0.0),
+        ("gamma", "0.9"),
+    ],
 )
 def test_out_of_range_is_refused_by_name(key, value):
     with pytest.raises(ConfigError, match=key):
@@ -43,7 +52,7 @@ def test_yaml_section_and_roundtrip(tmp_path):
 def test_schedules():
     s = Schedule("exponential", 1.0, 0.1, 0.5, "step")
     assert s.value(0, 0) == 1.0
-    assert s.value(2, 0) == pytest.approx(max(0.1, 2.718281828 ** -1.0))
+    assert s.value(2, 0) == pytest.approx(max(0.1, 2.718281828**-1.0))
     assert s.value(100, 0) == 0.1  # floor
     h = Schedule("harmonic", 0.5, 0.0, 1.0, "episode")
     assert h.value(1000, 3) == pytest.approx(0.5 / 4)

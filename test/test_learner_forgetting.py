@@ -7,9 +7,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
 
 
 def target(x):
@@ -58,8 +58,15 @@ class TinyMLP:
 
 
 def ibrl_model():
-    cfg = LearnerConfig(value_estimator="single", bandwidth=0.15, tau_k=2.5, tau_d=0.3,
-                        k_neighbours=16, visit_exponent=0.0, sigma_mode="off")
+    cfg = LearnerConfig(
+        value_estimator="single",
+        bandwidth=0.15,
+        tau_k=2.5,
+        tau_d=0.3,
+        k_neighbours=16,
+        visit_exponent=0.0,
+        sigma_mode="off",
+    )
     ag = IBRLLearner(1, [-1.0], [1.0], cfg, [-1.0], [1.0], seed=0)
     q = ag.q
 
@@ -68,7 +75,7 @@ def ibrl_model():
             return q.predict(x)
 
         def update(self, x, y):
-            ids, d2 = q.neighbours(x[None])
+            _, d2 = q.neighbours(x[None])
             far = not np.isfinite(d2[0, 0]) or d2[0, 0] > cfg.tau_d**2
             q.update(x, y, alpha=0.5)
             if far:  # store as in Figure 1 step (7)

@@ -6,11 +6,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
-from hypothesis import given, settings  # noqa: E402
-from hypothesis import strategies as st  # noqa: E402
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
 
 
 def brute(q, zq, k, radius):
@@ -38,18 +38,29 @@ def assert_exact(q, zq, k, radius):
 
 
 OPS = st.lists(
-    st.tuples(st.sampled_from(["add", "add", "remove", "average", "rebuild", "sigma"]),
-              st.integers(1, 12), st.integers(0, 2**31 - 1)),
-    min_size=1, max_size=25,
+    st.tuples(
+        st.sampled_from(["add", "add", "remove", "average", "rebuild", "sigma"]),
+        st.integers(1, 12),
+        st.integers(0, 2**31 - 1),
+    ),
+    min_size=1,
+    max_size=25,
 )
 
 
 @settings(max_examples=40, deadline=None)
 @given(ops=OPS, k=st.integers(1, 9), rebuild_every=st.integers(1, 20))
 def test_index_equals_brute_force_after_any_op_sequence(ops, k, rebuild_every):
-    cfg = LearnerConfig(value_estimator="single", rebuild_every=rebuild_every, k_neighbours=k,
-                        candidate_cap=max(k, 40), max_instances=10_000, bandwidth=0.5,
-                        tau_k=2.5, sigma_mode="full")
+    cfg = LearnerConfig(
+        value_estimator="single",
+        rebuild_every=rebuild_every,
+        k_neighbours=k,
+        candidate_cap=max(k, 40),
+        max_instances=10_000,
+        bandwidth=0.5,
+        tau_k=2.5,
+        sigma_mode="full",
+    )
     ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2))
     q = ag.q
     for op, n, seed in ops:
@@ -83,7 +94,7 @@ def test_index_equals_brute_force_after_any_op_sequence(ops, k, rebuild_every):
             ids, _ = q.neighbours(np.array([[*s, a]]))
             assert set(ids[0][ids[0] >= 0]) <= set(cand.ids)
             if cand.complete:  # the exact neighbours also come from the candidate set
-                ids2, d22 = q.search.neighbours_at(cand, np.array([a]))
+                _, d22 = q.search.neighbours_at(cand, np.array([a]))
                 _, d2 = q.neighbours(np.array([[*s, a]]))
                 assert np.allclose(d22, d2, rtol=1e-12, atol=1e-12)
 

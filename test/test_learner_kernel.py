@@ -5,12 +5,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
-from ibrl_controller.learner.kernel import grad_sigma, regress  # noqa: E402
-from ibrl_controller.learner.policy import _BeamEvaluator  # noqa: E402
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner.kernel import grad_sigma, regress
+from ibrl_controller.learner.policy import _BeamEvaluator
 
 
 def make(cfg=None, state_dim=2, **kw):
@@ -38,10 +38,12 @@ def test_kernel_regression_equals_hand_computation():
 
 def test_kernel_width_and_k_cap_and_empty_prior():
     ag = make(bandwidth=0.5, tau_k=1.0, k_neighbours=2, prior_q=-7.0)
-    ag.q.add_instances(np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.9, 0.9, 0.9]]),
-                       np.array([1.0, 2.0, 3.0, 100.0]))
+    ag.q.add_instances(
+        np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.9, 0.9, 0.9]]),
+        np.array([1.0, 2.0, 3.0, 100.0]),
+    )
     x = np.zeros((1, 3))
-    ids, d2 = ag.q.neighbours(x)
+    ids, _ = ag.q.neighbours(x)
     assert sorted(ids[0][ids[0] >= 0].tolist()) == [0, 1]  # k = 2 nearest, far one excluded
     assert ag.q.predict(np.array([[-0.9, -0.9, -0.9]]))[0] == -7.0  # empty: Q0
     # a prior pseudo-instance pulls the estimate toward Q0
@@ -71,8 +73,9 @@ def test_action_gradient_matches_finite_differences():
 
 def test_action_gradient_2d_actions():
     rng = np.random.default_rng(4)
-    cfg = LearnerConfig(value_estimator="single", bandwidth=0.4, tau_k=3.0, k_neighbours=80,
-                        sigma_mode="full")
+    cfg = LearnerConfig(
+        value_estimator="single", bandwidth=0.4, tau_k=3.0, k_neighbours=80, sigma_mode="full"
+    )
     ag = IBRLLearner(2, [-1.0, -2.0], [1.0, 2.0], cfg, -np.ones(2), np.ones(2))
     x = rng.uniform(-1, 1, (80, 4)) * [1, 1, 1, 2]
     ag.q.add_instances(x, np.cos(2 * x[:, 2]) * x[:, 3])
@@ -80,7 +83,7 @@ def test_action_gradient_2d_actions():
     cand = ag.q.search.candidates(s)
     ev = _BeamEvaluator(cand, ag.q.values_of(cand.ids), ag.cfg)
     ua = np.array([[0.2, -0.4]])
-    q, g = ev(ua)
+    _, g = ev(ua)
     eps = 1e-6
     fd = [(ev(ua + eps * e)[0] - ev(ua - eps * e)[0])[0] / (2 * eps) for e in np.eye(2)]
     assert np.allclose(g[0], fd, rtol=1e-5, atol=1e-7)

@@ -6,16 +6,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
-from ibrl_controller.learner.kernel import regress  # noqa: E402
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner.kernel import regress
 
 
 def make(**kw):
-    cfg = LearnerConfig(**{"value_estimator": "single", "epsilon_initial": 0.0,
-                           "epsilon_floor": 0.0, **kw})
+    cfg = LearnerConfig(
+        **{"value_estimator": "single", "epsilon_initial": 0.0, "epsilon_floor": 0.0, **kw}
+    )
     return IBRLLearner(1, [-1.0], [1.0], cfg, [-1.0], [1.0], seed=0)
 
 
@@ -125,12 +126,12 @@ def test_size_bound_policies_keep_count_and_tree(policy):
     assert ag.q.count == 50
     ag.q.check_consistency()
     z = rng.uniform(-5, 5, (20, 2))
-    ids, d2 = ag.q.index.query(z, 5, 3.0)
+    _, d2 = ag.q.index.query(z, 5, 3.0)
     alive = ag.q.memory.alive_ids()
     for zi, row in zip(z, d2):
         bd = np.sort(((ag.q.memory.z[alive] - zi) ** 2).sum(axis=1))
         bd = bd[bd <= 9.0][:5]
-        assert np.allclose(row[: len(bd)], bd) and np.all(np.isinf(row[len(bd):]))
+        assert np.allclose(row[: len(bd)], bd) and np.all(np.isinf(row[len(bd) :]))
 
 
 def test_fifo_removes_oldest_and_lru_least_recently_used():

@@ -5,21 +5,25 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
+import numpy as np
+import pytest
 
-from ibrl_controller.learner import IBRLLearner, LearnerConfig  # noqa: E402
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
 
 
 def multimodal(a):
     """Three peaks on [-1, 1]; the global one is narrow, at a = 0.62."""
-    return (0.8 * np.exp(-((a + 0.6) / 0.15) ** 2) + 0.7 * np.exp(-((a - 0.0) / 0.2) ** 2)
-            + 1.0 * np.exp(-((a - 0.62) / 0.06) ** 2))
+    return (
+        0.8 * np.exp(-(((a + 0.6) / 0.15) ** 2))
+        + 0.7 * np.exp(-(((a - 0.0) / 0.2) ** 2))
+        + 1.0 * np.exp(-(((a - 0.62) / 0.06) ** 2))
+    )
 
 
 def make(action_low=(-1.0,), action_high=(1.0,), **kw):
-    cfg = LearnerConfig(**{"value_estimator": "single", "bandwidth": 0.05, "tau_k": 3.0,
-                           "k_neighbours": 16, **kw})
+    cfg = LearnerConfig(
+        **{"value_estimator": "single", "bandwidth": 0.05, "tau_k": 3.0, "k_neighbours": 16, **kw}
+    )
     return IBRLLearner(1, list(action_low), list(action_high), cfg, [-1.0], [1.0], seed=0)
 
 
@@ -45,7 +49,7 @@ def test_fine_resolution_near_optimum():
     # steering-like box +-0.1 rad; the optimum at 0.0123 must be found to ~0.002 rad
     ag = make(action_low=(-0.1,), action_high=(0.1,), bandwidth=0.2, tau_k=3.0)
     a = np.linspace(-0.1, 0.1, 41)
-    ag.q.add_instances(np.column_stack([np.zeros_like(a), a]), -((a - 0.0123) / 0.1) ** 2)
+    ag.q.add_instances(np.column_stack([np.zeros_like(a), a]), -(((a - 0.0123) / 0.1) ** 2))
     act = ag.q.search.argsup(np.array([0.0]))
     assert abs(act[0] - 0.0123) < 0.002
 
@@ -54,7 +58,8 @@ def test_fine_resolution_near_optimum():
 def test_ties_on_empty_or_flat_q_never_pick_full_lock(pref):
     ag = make(tie_preference=pref)
     assert ag.q.search.argsup(np.array([0.3]), previous=np.array([0.4]))[0] == (
-        0.0 if pref == "centre" else 0.4)
+        0.0 if pref == "centre" else 0.4
+    )
     # a flat Q (all instances equal) is a tie too
     a = np.linspace(-1, 1, 21)
     ag.q.add_instances(np.column_stack([np.zeros_like(a), a]), np.full_like(a, -3.0))
@@ -64,8 +69,9 @@ def test_ties_on_empty_or_flat_q_never_pick_full_lock(pref):
 
 
 def test_two_dimensional_action_box():
-    cfg = LearnerConfig(value_estimator="single", bandwidth=0.1, tau_k=3.0, k_neighbours=16,
-                        screen_points=81)
+    cfg = LearnerConfig(
+        value_estimator="single", bandwidth=0.1, tau_k=3.0, k_neighbours=16, screen_points=81
+    )
     ag = IBRLLearner(1, [-0.1, -3.0], [0.1, 2.0], cfg, [-1.0], [1.0])
     g1, g2 = np.meshgrid(np.linspace(-0.1, 0.1, 31), np.linspace(-3, 2, 31))
     st, ac = np.zeros(g1.size), np.column_stack([g1.ravel(), g2.ravel()])

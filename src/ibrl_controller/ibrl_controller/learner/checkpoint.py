@@ -106,6 +106,9 @@ def save_learner(agent: IBRLLearner, path: str | Path) -> None:
         arrays["agent/prev_x"] = prev.x
     if agent._prev_action is not None:
         arrays["agent/prev_action"] = agent._prev_action
+    arrays["agent/trace_ids"] = agent._trace_ids
+    arrays["agent/trace_w"] = agent._trace_w
+    arrays["agent/trace_birth"] = agent._trace_birth
     arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -199,6 +202,11 @@ def load_learner(path: str | Path) -> IBRLLearner:
             agent._prev = _Previous(x, ag["prev_table"], np.zeros(0, np.int64), np.zeros(0), -1)
         if ag["has_prev_action"]:
             agent._prev_action = arrays["agent/prev_action"]
+        for name in ("trace_ids", "trace_w", "trace_birth"):
+            arr = arrays[f"agent/{name}"]
+            if arr.shape != getattr(agent, f"_{name}").shape:
+                raise ValueError(f"agent/{name}: shape {arr.shape} does not match the config")
+            setattr(agent, f"_{name}", arr.copy())
         q.check_consistency()
     except CheckpointError:
         raise

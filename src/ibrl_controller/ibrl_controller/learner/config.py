@@ -36,6 +36,8 @@ class LearnerConfig:
     alpha_unit: str = "step"  # step | episode: what t counts
     visit_exponent: float = 0.5  # per-instance step size alpha_i = alpha(t)/(1+n_i)^p (0: off)
     alpha_instance_floor: float = 0.02  # per-instance step size never below this
+    trace_lambda: float = 0.0  # eligibility traces: E also updates earlier neighbour sets,
+    trace_length: int = 32  # weighted (gamma*lambda)^age, up to this many steps (0: TD(0))
 
     # --- epsilon(t): exploration schedule, Figure 1 step (1) ---
     epsilon_schedule: str = "exponential"
@@ -48,6 +50,7 @@ class LearnerConfig:
 
     # --- kernel regression (Sections 1.2, 1.4) ---
     bandwidth: float = 0.15  # initial Sigma = I / bandwidth^2 in scaled units (inputs ~ [-1, 1])
+    action_bandwidth: float = 0.0  # the action dimensions' initial bandwidth (0: = bandwidth)
     tau_k: float = 2.0  # kernel width [kernel units]; neighbours beyond it are ignored
     k_neighbours: int = 24  # at most k nearest neighbours within tau_k
     prior_q: float = 0.0  # Q0: value predicted where no instance lies within tau_k
@@ -136,6 +139,8 @@ class LearnerConfig:
             "must be in [0, alpha_initial]",
         )
         need(self.visit_exponent >= 0.0, "visit_exponent", "must be >= 0")
+        need(0.0 <= self.trace_lambda <= 1.0, "trace_lambda", "must be in [0, 1]")
+        need(self.trace_length >= 1, "trace_length", "must be >= 1")
         need(0.0 <= self.alpha_instance_floor <= 1.0, "alpha_instance_floor", "must be in [0, 1]")
         need(0.0 <= self.epsilon_initial <= 1.0, "epsilon_initial", "must be in [0, 1]")
         need(
@@ -150,6 +155,7 @@ class LearnerConfig:
         )
         need(self.exploration_sigma > 0.0, "exploration_sigma", "must be > 0")
         need(self.bandwidth > 0.0, "bandwidth", "must be > 0")
+        need(self.action_bandwidth >= 0.0, "action_bandwidth", "must be >= 0")
         need(self.tau_k > 0.0, "tau_k", "must be > 0")
         need(self.k_neighbours >= 1, "k_neighbours", "must be >= 1")
         need(self.prior_weight >= 0.0, "prior_weight", "must be >= 0")

@@ -75,6 +75,11 @@ class IBRLLearner:
         self.stats = LearnerStats()
         self._prev: _Previous | None = None
         self._prev_action: np.ndarray | None = None
+        # eligibility trace: the neighbour sets of earlier steps (slots, weights, birth stamps)
+        n, k = max(config.trace_length - 1, 0), config.k_neighbours
+        self._trace_ids = np.full((n, k), -1, np.int64)
+        self._trace_w = np.zeros((n, k))
+        self._trace_birth = np.zeros((n, k), np.int64)
 
     # ------------------------------------------------------------------ schedules
     @property
@@ -96,8 +101,7 @@ class IBRLLearner:
     # ------------------------------------------------------------------ episodes
     def begin_episode(self) -> None:
         """Forget the previous state-action (no bootstrap across episodes)."""
-        self._prev = None
-        self._prev_action = None
+        self._end_episode()
         self.episode += 1
         self.stats.episodes = self.episode
 
@@ -146,6 +150,7 @@ class IBRLLearner:
     def _end_episode(self) -> None:
         self._prev = None
         self._prev_action = None
+        self._trace_ids[:] = -1
 
     def _pick_tables(self) -> tuple[int | None, int | str | None]:
         """(table updated and used to select a_t, table evaluating the target)."""
@@ -176,6 +181,8 @@ class IBRLLearner:
             ids, d2 = q.index.query(q.to_z(prev.x[None]), cfg.k_neighbours, cfg.tau_k)
             ids, d2 = ids[0], d2[0]
         err, _ = q.td_update_at(prev.x, ids, d2, target, self.alpha, prev.table, learn_metric=True)
+        if cfg.trace_lambda > 0.0 and len(self._trace_ids):
+            self._trace_step(err, prev.table)
         st = self.stats
         st.updates += 1
         st.last_td_error = err
@@ -186,9 +193,25 @@ class IBRLLearner:
         if far and (cfg.store_error_threshold == 0.0 or abs(err) > cfg.store_error_threshold):
             q.add_instances(prev.x[None], np.array([target]), stamp=self.t)
             st.stored += 1
-        q.size_bound.maintain()
+        else:  # background re-scoring on the lighter steps (bounds the worst step)
+            q.size_bound.maintain()
         if q.metric.maybe_commit():
             q.reindex()
+
+    def _trace_step(self, err: float, table) -> None:
+        """TD(lambda) over instances: E also updates the neighbour sets of the last
+        trace_length - 1 steps, weighted (gamma lambda)^age (an accumulating trace), then the
+        current neighbour set joins the trace."""
+        q, cfg = self.q, self.cfg
+        decay = cfg.gamma * cfg.trace_lambda
+        self._trace_w *= decay
+        q.trace_update(self._trace_ids, self._trace_w, self._trace_birth, err, self.alpha, table)
+        ids, p = q.last_weights
+        self._trace_ids = np.roll(self._trace_ids, 1, axis=0)
+        self._trace_w = np.roll(self._trace_w, 1, axis=0)
+        self._trace_birth = np.roll(self._trace_birth, 1, axis=0)
+        self._trace_ids[0], self._trace_w[0] = ids, p
+        self._trace_birth[0] = q.memory.birth[np.maximum(ids, 0)]
 
     # ------------------------------------------------------------------ evaluation
     def act(self, state, greedy: bool = True, previous_action=None) -> np.ndarray:

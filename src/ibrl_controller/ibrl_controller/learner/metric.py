@@ -96,14 +96,17 @@ class Metric:
     """The shared Sigma (Section 1.4): committed (used by the kernel and the tree) and pending
     (accumulating TD gradient steps until the next commit)."""
 
-    def __init__(self, dim: int, cfg: LearnerConfig) -> None:
+    def __init__(self, dim: int, cfg: LearnerConfig, action_dim: int = 0) -> None:
         self.dim = dim
         self.mode = cfg.sigma_mode
         self.lr = cfg.sigma_lr
         self.max_step = cfg.sigma_max_step
         self.lo, self.hi = cfg.sigma_min_eig, cfg.sigma_max_eig
         self.commit_every, self.commit_tol = cfg.metric_commit_every, cfg.metric_commit_tol
-        sigma0 = np.eye(dim) / cfg.bandwidth**2
+        bw = np.full(dim, cfg.bandwidth)
+        if action_dim and cfg.action_bandwidth > 0.0:
+            bw[dim - action_dim :] = cfg.action_bandwidth
+        sigma0 = np.diag(1.0 / bw**2)
         self.sigma = self._project(sigma0)
         self.L = self._factor(self.sigma, self.mode)
         self.pending = self.sigma.copy()

@@ -72,8 +72,7 @@ class BeamSearch:
         self.last_candidates = len(ids)
         return Candidates(zs, la, ids, zc, complete)
 
-    def neighbours_at(self, cand: Candidates, action: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray]:
+    def neighbours_at(self, cand: Candidates, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours (ids (1, k), d2 (1, k)) of (s, action), from the candidates."""
         q, cfg = self.q, self.q.cfg
         z = cand.zs + cand.la @ self.to_unit(action)
@@ -84,8 +83,13 @@ class BeamSearch:
         return _finish(z[None], cand.ids[None], q.memory.z, cfg.k_neighbours, cfg.tau_k)
 
     # ---------------------------------------------------------------- search
-    def argsup(self, state: np.ndarray, table=None, previous: np.ndarray | None = None,
-               cand: Candidates | None = None) -> np.ndarray:
+    def argsup(
+        self,
+        state: np.ndarray,
+        table=None,
+        previous: np.ndarray | None = None,
+        cand: Candidates | None = None,
+    ) -> np.ndarray:
         """Greedy action (raw units) for one state; ``table`` as in QFunction.values_of.
 
         Stage 1 evaluates Q at a grid of actions spread over the box (one batched evaluation);

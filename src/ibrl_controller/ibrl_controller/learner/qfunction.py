@@ -106,7 +106,7 @@ class QFunction:
         self.scaler = InputScaler(
             s_lo, s_hi, self.action_low, self.action_high, cfg.scaling, cfg.scaling_warmup
         )
-        self.metric = Metric(self.dim, cfg)
+        self.metric = Metric(self.dim, cfg, self.action_dim)
         self.size_bound = SizeBound(self, cfg.size_bound_policy, cfg.max_instances, cfg.score_batch)
         self.search = BeamSearch(self)
         self.index.set_projection(self._projection())
@@ -231,6 +231,7 @@ class QFunction:
             du = (x - self.memory.x[slots]) / self.scaler.scale
             g = grad_sigma(p_used[valid], v_used[valid], q0, du)
             self.metric.td_step(alpha, err0, g)
+        self.last_weights = (ids, p_used)  # for the agent's eligibility trace
         if len(slots):
             self.memory.q[:, slots] += deltas
             self.memory.visits[slots] += p_used[valid]
@@ -239,6 +240,51 @@ class QFunction:
             self.value_version += 1
             self._notify("update", slots, deltas)
         return err0, q0
+
+    def trace_update(
+        self,
+        ids: np.ndarray,
+        weights: np.ndarray,
+        births: np.ndarray,
+        error: float,
+        alpha: float,
+        table: int | None,
+    ) -> None:
+        """Eligibility-trace part of a TD update: Q_i += alpha_i * E * weights (rows of earlier
+        neighbour sets, weights = (gamma lambda)^age * w_i / sum_j w_j). Entries whose instance
+        was removed since (slot dead or reused: birth stamp differs) are skipped."""
+        ok = (ids >= 0) & self.memory.alive[np.maximum(ids, 0)]
+        ok &= self.memory.birth[np.maximum(ids, 0)] == births
+        if not ok.any():
+            return
+        slots, wts = ids[ok], weights[ok]
+        # replacing trace: an instance's trace weight is its largest (gamma lambda)^age w/W over
+        # the earlier steps, less the credit it just got at age 0 (td_update_at), so no instance
+        # moves by more than alpha_i * E per step (accumulating traces overshoot here)
+        order = np.lexsort((-wts, slots))
+        slots, wts = slots[order], wts[order]
+        first = np.ones(len(slots), bool)
+        first[1:] = slots[1:] != slots[:-1]
+        slots, wts = slots[first], wts[first]
+        now_ids, now_p = self.last_weights
+        valid = now_ids >= 0
+        srt = np.argsort(now_ids[valid])
+        n_ids, n_p = now_ids[valid][srt], now_p[valid][srt]
+        pos = np.minimum(np.searchsorted(n_ids, slots), max(len(n_ids) - 1, 0))
+        if len(n_ids):
+            wts = np.maximum(wts - np.where(n_ids[pos] == slots, n_p[pos], 0.0), 0.0)
+        a_i = per_instance_alpha(
+            alpha, self.memory.visits[slots], self.cfg.visit_exponent, self.cfg.alpha_instance_floor
+        )
+        delta = a_i * error * wts
+        tables = range(self.n_tables) if table is None else [int(table)]
+        deltas = np.zeros((self.n_tables, len(slots)))
+        for t in tables:
+            self.memory.q[t, slots] += delta
+            deltas[t] = delta
+        self.size_bound.mark_dirty(slots)
+        self.value_version += 1
+        self._notify("update", slots, deltas)
 
     def update(self, x, target, alpha: float | None = None, table: int | None = None) -> float:
         """Planner API: one TD update (Eq. 2) of the neighbours of the state-action x toward
@@ -322,8 +368,8 @@ class QFunction:
     def _projection(self) -> np.ndarray:
         """Orthonormal basis (d, d - action_dim) of the complement of the action columns of L:
         y = z @ P does not depend on the action (candidate search, policy.py)."""
-        u, _, _ = np.linalg.svd(self.metric.L[:, self.state_dim:], full_matrices=True)
-        return u[:, self.action_dim:]
+        u, _, _ = np.linalg.svd(self.metric.L[:, self.state_dim :], full_matrices=True)
+        return u[:, self.action_dim :]
 
     def reindex(self) -> None:
         """Recompute z for every instance (after Sigma or the scale changed) and rebuild."""
