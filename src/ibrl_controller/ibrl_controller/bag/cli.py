@@ -40,6 +40,15 @@ def register(subparsers) -> None:
     add_play_arguments(play)
     play.set_defaults(func=_play)
 
+    redrive = verbs.add_parser(
+        "redrive", help="feed a bag's states into a checkpoint's controller, compare commands"
+    )
+    redrive.add_argument("bag", help="bag folder")
+    redrive.add_argument("checkpoint", help="learner checkpoint (learner.npz)")
+    redrive.add_argument("--config", default="", help="controller parameter file "
+                         "(default config/ibrl_controller.yaml)")  # fmt: skip
+    redrive.set_defaults(func=_redrive)
+
     record = verbs.add_parser(
         "record", help="record topics into bags/<prefix>_<time>/ until Ctrl-C"
     )
@@ -51,6 +60,26 @@ def register(subparsers) -> None:
     record.add_argument("--params-file", help="parameters file (e.g. config/recorder.yaml)")
     record.add_argument("--use-sim-time", action="store_true", help="stamp with /clock time")
     record.set_defaults(func=_record)
+
+
+def _redrive(args: argparse.Namespace) -> int:
+    from ibrl_controller.bag.reader import BagError
+    from ibrl_controller.bag.redrive import redrive
+    from ibrl_controller.controller import ControllerCore, load_controller_config
+    from ibrl_controller.learner import CheckpointError, IBRLLearner
+    from ibrl_controller.stack_cli import DEFAULT_CONTROLLER_CONFIG
+
+    try:
+        config = load_controller_config(args.config or DEFAULT_CONTROLLER_CONFIG,
+                                        {"mode": "evaluate"})  # fmt: skip
+        core = ControllerCore(config, IBRLLearner.load(args.checkpoint))
+        report = redrive(args.bag, core)
+    except (BagError, CheckpointError, ValueError, OSError) as exc:
+        print(f"ibrl bag redrive: {exc}", file=sys.stderr)
+        return 1
+    print(f"re-drive of {args.bag} with {args.checkpoint}: command minus recorded command")
+    print(report.text())
+    return 0
 
 
 def _info(args: argparse.Namespace) -> int:
