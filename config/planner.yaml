@@ -1,0 +1,39 @@
+# Parameters of planner_node (ROS 2 parameter file); the ROS-free core reads the same names
+# into ibrl_controller.planning.PlannerConfig. See docs/planning.md (Forbes & Andre, Section 2).
+planner_node:
+  ros__parameters:
+    strategy: "prioritized_sweeping"   # none | dyna | forward | backward | prioritized_sweeping
+    # Figure 2 step (5) "while there is available computation time":
+    budget_mode: "updates"    # updates (fixed count per control step, reproducible) | time
+    budget_updates: 5         # value-propagation updates per control step (budget_mode updates)
+    budget_time: 0.005        # [s] planning slice per control step (budget_mode time)
+    stats_period: 10          # [transitions] publish /ibrl/planner/stats every N
+    features: ["lateral_offset", "heading_error", "curvature", "preview_curvature_2"]
+    # strategy knobs
+    horizon: 5                # forward: simulated steps per rollout
+    rollout_noise: 0.3        # forward: first-action noise of later rollouts (action half-range)
+    predecessors: 8           # backward / sweeping: likely predecessors looked up per state
+    min_priority: 1.0e-05     # sweeping: smaller priorities are not queued
+    model_change_tol: 0.001   # sweeping: relative model change that raises priorities
+    model_push_cap: 32        # sweeping: most instances queued per model change
+    refresh_every: 20         # [transitions] predecessor index rebuilt at most this often
+    # guards against planning amplifying over-estimation (calibration failure mode 6)
+    alpha_scale: 0.5          # planning step size = alpha_scale * alpha(t) ...
+    alpha_max: 0.5            # ... at most this
+    require_support: true     # skip simulated pairs whose s' has no instance within tau_k
+    # The DBN (Section 2): each next-state node (primed) and the reward, with its parents.
+    # Terms: x, sq(x), abs(x), x*y over state features and actions (steering = the learned
+    # action: the correction around the curvature feed-forward, or the road-wheel angle);
+    # reward parents may be next-state variables (primed). A bias is always included.
+    # Unlisted nodes get all state and action variables (full linear).
+    structure:
+      - "lateral_offset' <- lateral_offset, heading_error, steering, curvature"
+      - "heading_error' <- heading_error, steering, curvature, preview_curvature_2"
+      - "curvature' <- curvature, preview_curvature_2"
+      - "preview_curvature_2' <- preview_curvature_2"
+      - "reward <- sq(lateral_offset'), sq(heading_error')"
+    terminal: "abs(lateral_offset) > 2.0"   # predicted off road (road_half_width): no bootstrap
+    ridge: 0.001              # RLS prior P0 = I / ridge (regularises parents that never vary)
+    forgetting: 1.0           # RLS forgetting factor in (0, 1]; < 1 tracks changing dynamics
+    error_rate: 0.01          # rate of the running residual-variance / model-error averages
+    seed: 0

@@ -1,0 +1,158 @@
+"""planner_node: model-based planning (Section 2, Figure 2) as a ROS 2 node (a thin adapter).
+
+Subscribes /ibrl/transition (ibrl_msgs/Transition): each transition updates the DBN model,
+then the chosen strategy plans within its budget on the learner's instance-based Q.
+Publishes /ibrl/planner/stats (ibrl_msgs/PlannerStats) every `stats_period` transitions.
+
+Sharing the learner: the planner changes the controller's Q, so both must hold the *same*
+learner object. Compose them in one process and one single-threaded executor:
+
+    learner = IBRLLearner(...)
+    executor.add_node(IBRLControllerNode(learner=learner))
+    executor.add_node(make_planner_node(learner))
+
+Callbacks then run one at a time, so a planning slice runs between two control steps and never
+concurrently with the learner's update: the instance memory, kd-tree and counters stay
+consistent without locks, and the planner only uses the controller's spare time. Destroying the
+planner node detaches it (it stops listening to the Q function) and leaves the learner intact.
+
+Standalone (`ros2 run ibrl_controller planner_node`), a separate process cannot share memory
+with the controller: it refuses to start unless `load_checkpoint` names a learner checkpoint;
+then it plans on that private copy and publishes planner stats only (a diagnostic of the model
+and the strategy; the running controller is not affected).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+
+from highway_sim import ros_convert
+from highway_sim.ros_params import declare_dataclass, read_dataclass
+from highway_sim.sim_node import STATE_QOS
+from ibrl_controller.controller import DEFAULT_FEATURES
+from ibrl_controller.features import FeatureMap
+from ibrl_controller.learner import IBRLLearner
+from ibrl_controller.planning import Planner, PlannerConfig, default_action_names, make_model
+from ibrl_msgs.msg import PlannerStats, Transition
+
+NODE_PARAMETERS = {
+    "features": (list(DEFAULT_FEATURES), "state feature names, in the controller's order"),
+    "stats_period": (10, "[transitions] publish /ibrl/planner/stats every N transitions"),
+    "load_checkpoint": ("", "standalone only: plan on the learner in this checkpoint"),
+}
+
+
+class PlannerNode(Node):
+    def __init__(self, learner: IBRLLearner | None = None, action_names=None, **kwargs):
+        super().__init__("planner_node", **kwargs)
+        for name, (default, doc) in NODE_PARAMETERS.items():
+            self.declare_parameter(name, default, ros_convert.descriptor(doc))
+        declare_dataclass(self, PlannerConfig)
+        self.config = PlannerConfig.from_dict(read_dataclass(self, PlannerConfig))
+        if learner is None:
+            path = self.get_parameter("load_checkpoint").value
+            if not path:
+                raise ValueError(
+                    "planner_node shares the controller's learner: compose it in the "
+                    "controller's process (make_planner_node(learner)), or set "
+                    "load_checkpoint to plan on a saved learner (stats only)"
+                )
+            learner = IBRLLearner.load(path)
+            self.get_logger().warning(
+                f"standalone: planning on a private copy loaded from {path}; the running "
+                "controller is not affected (publishing planner stats only)"
+            )
+        features = FeatureMap(tuple(self.get_parameter("features").value))
+        if len(features) != learner.state_dim:
+            raise ValueError(
+                f"features: {len(features)} names for a {learner.state_dim}-D learner state"
+            )
+        lo, hi = features.nominal_ranges()
+        actions = action_names or default_action_names(learner.action_dim)
+        model = make_model(self.config, features.names, actions, (hi - lo) / 2)
+        self.learner = learner
+        self.planner = Planner(learner, model, self.config.strategy, self.config.budget(),
+                               self.config)  # fmt: skip
+        self.pub_stats = self.create_publisher(PlannerStats, "/ibrl/planner/stats", STATE_QOS)
+        self.create_subscription(Transition, "/ibrl/transition", self._on_transition, STATE_QOS)
+        self._last_header = None
+        self.get_logger().info(
+            f"strategy {self.config.strategy}, budget {self.config.budget_mode} "
+            f"({self.config.budget_updates} updates / {self.config.budget_time * 1e3:.1f} ms)"
+        )
+
+    def _on_transition(self, msg: Transition) -> None:
+        """One real transition: model update (Figure 2 (3)), then a planning slice (5)-(7)."""
+        p = self.planner
+        ok = p.observe(np.asarray(msg.state), np.asarray(msg.action), msg.reward,
+                       np.asarray(msg.next_state), msg.terminal)  # fmt: skip
+        if not ok:
+            self.get_logger().warning(
+                f"dropped transition of trial {msg.trial}: {p.last_rejection}",
+                throttle_duration_sec=5.0,
+            )
+        elif not msg.terminal:
+            p.plan()
+        self._last_header = msg.header
+        n = p.stats.transitions + p.stats.rejected
+        if n % max(1, int(self.get_parameter("stats_period").value)) == 0:
+            self.publish_stats()
+
+    def publish_stats(self) -> None:
+        s = self.planner.stats
+        msg = PlannerStats(strategy=s.strategy, transitions=s.transitions, rejected=s.rejected)
+        if self._last_header is not None:
+            msg.header = self._last_header
+        msg.updates = s.updates
+        msg.updates_last_step = s.updates_last_step
+        msg.queue_length = s.queue_length
+        msg.model_error = float(s.model_error)
+        msg.budget_used = float(s.budget_used)
+        self.pub_stats.publish(msg)
+
+    def destroy_node(self) -> None:
+        self.planner.close()  # detach from the shared learner first
+        super().destroy_node()
+
+
+def make_planner_node(learner: IBRLLearner, **kwargs) -> PlannerNode:
+    """The planner node on the controller's learner, for composition in one executor.
+    kwargs go to the node (context=, parameter_overrides=, action_names=...)."""
+    return PlannerNode(learner=learner, **kwargs)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv if argv is None else argv
+    parser = argparse.ArgumentParser(
+        prog="planner_node",
+        description="Model-based planning for the IBRL learner. It must share the "
+        "controller's learner: compose it with the controller in one process "
+        "(make_planner_node); standalone it needs -p load_checkpoint:=FILE and then only "
+        "publishes planner stats. Parameters: --ros-args --params-file config/planner.yaml.",
+    )
+    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = PlannerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ValueError as exc:  # no learner to share, or a bad parameter: say which
+        print(f"planner_node: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

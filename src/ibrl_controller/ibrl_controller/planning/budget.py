@@ -1,0 +1,80 @@
+"""Figure 2 step (5), "while there is available computation time": the planning budget.
+
+mode 'time'     a wall-clock slice per control step (seconds, time.perf_counter). Before each
+                update the budget checks that the elapsed time plus the expected cost of one
+                more update (running mean of measured update costs) fits, so a slice does not
+                overrun by a whole update (a slice that could afford none halves the estimate,
+                so a stale, too high estimate is measured again).
+mode 'updates'  a fixed number of value-propagation updates per step: deterministic, for
+                reproducible runs and learning curves.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+BUDGET_MODES = ("time", "updates")
+
+
+@dataclass
+class BudgetConfig:
+    mode: str = "updates"  # time | updates
+    time: float = 0.005  # [s] per control step (mode time)
+    updates: int = 5  # updates per control step (mode updates)
+    max_updates: int = 10000  # hard cap per slice in time mode
+
+    def __post_init__(self) -> None:
+        if self.mode not in BUDGET_MODES:
+            raise ValueError(f"budget_mode={self.mode!r}: must be one of {BUDGET_MODES}")
+        if not self.time >= 0.0:
+            raise ValueError(f"budget_time={self.time!r}: must be >= 0 seconds")
+        if int(self.updates) != self.updates or self.updates < 0:
+            raise ValueError(f"budget_updates={self.updates!r}: must be an integer >= 0")
+        if self.max_updates < 1:
+            raise ValueError(f"max_updates={self.max_updates!r}: must be >= 1")
+        self.updates = int(self.updates)
+
+
+class Budget:
+    """One slice at a time: start(), then `allows(n_done)` before every update."""
+
+    def __init__(self, config: BudgetConfig, clock: Callable[[], float] = time.perf_counter):
+        self.cfg = config
+        self.clock = clock
+        self.update_cost = 0.0  # running mean of one update's cost [s]
+        self._t0 = self._last = 0.0
+        self._n = 0
+
+    def start(self) -> None:
+        if self.cfg.mode == "time" and self._n == 0 and self.update_cost > 0.0:
+            self.update_cost *= 0.5  # the last slice did nothing: re-measure eventually
+        self._t0 = self._last = self.clock()
+        self._n = 0
+
+    def allows(self, n_done: int) -> bool:
+        now = self.clock()
+        if n_done > self._n:  # measure the update(s) just done
+            cost = (now - self._last) / (n_done - self._n)
+            ema = 0.8 * self.update_cost + 0.2 * cost
+            self.update_cost = cost if self.update_cost == 0.0 else ema
+            self._n = n_done
+        self._last = now
+        if self.cfg.mode == "updates":
+            return n_done < self.cfg.updates
+        if n_done >= self.cfg.max_updates:
+            return False
+        return (now - self._t0) + self.update_cost <= self.cfg.time
+
+    def elapsed(self) -> float:
+        return self.clock() - self._t0
+
+    def used(self, n_done: int, elapsed: float | None = None) -> float:
+        """Share of this slice's budget used, in [0, 1] (PlannerStats.budget_used)."""
+        if self.cfg.mode == "updates":
+            return 1.0 if self.cfg.updates == 0 else min(1.0, n_done / self.cfg.updates)
+        if self.cfg.time <= 0.0:
+            return 1.0
+        e = self.elapsed() if elapsed is None else elapsed
+        return min(1.0, e / self.cfg.time)

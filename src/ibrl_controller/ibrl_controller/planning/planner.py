@@ -1,0 +1,267 @@
+"""The planner: DoModelBasedRL of Figure 2 around the learner's instance-based Q.
+
+    (2) the controller acts; the learner's own step is the value propagation of the real pair (4)
+    observe(s, a, r, s', terminal)    (3) update the DBN model; the strategy updates its queues
+    plan()                            (5) while the budget allows: (6) the strategy chooses x_i,
+                                      (7) value propagation for x_i (propagation.py)
+
+One interface, strategies chosen by name: none | dyna | forward | backward |
+prioritized_sweeping. No ROS here: the planner node and the headless PlanningController both
+call observe() + plan() between control steps, never concurrently with the learner's step.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from .budget import Budget, BudgetConfig
+from .dbn import DBNModel
+from .propagation import ValuePropagation
+from .strategies import BackwardSearch, Dyna, ForwardSearch, NoPlanning, Strategy
+from .successors import SuccessorIndex
+from .sweeping import PrioritizedSweeping
+
+STRATEGIES: dict[str, type[Strategy]] = {
+    "none": NoPlanning,
+    "dyna": Dyna,
+    "forward": ForwardSearch,
+    "backward": BackwardSearch,
+    "prioritized_sweeping": PrioritizedSweeping,
+}
+
+# The lane-following structure (config/planner.yaml has the same, documented): which parents
+# each next-state variable and the reward depend on. Unlisted nodes get all state and action
+# variables (a full linear model).
+LANE_STRUCTURE = (
+    "lateral_offset' <- lateral_offset, heading_error, steering, curvature",
+    "heading_error' <- heading_error, steering, curvature, preview_curvature_2",
+    "curvature' <- curvature, preview_curvature_2",
+    "preview_curvature_2' <- preview_curvature_2",
+    "reward <- sq(lateral_offset'), sq(heading_error')",
+)
+
+_log = logging.getLogger(__name__)
+
+
+@dataclass
+class PlannerConfig:
+    """Planner parameters (config/planner.yaml, planner_node's ROS parameters)."""
+
+    strategy: str = "prioritized_sweeping"  # none|dyna|forward|backward|prioritized_sweeping
+    budget_mode: str = "updates"  # time | updates
+    budget_time: float = 0.005  # [s] per control step (budget_mode time)
+    budget_updates: int = 5  # per control step (budget_mode updates)
+    horizon: int = 5  # forward: simulated steps per rollout
+    rollout_noise: float = 0.3  # forward: first-action noise of later rollouts (half-range)
+    predecessors: int = 8  # backward / sweeping: predecessors looked up per state
+    min_priority: float = 1e-5  # sweeping: smaller priorities are not queued
+    model_change_tol: float = 1e-3  # sweeping: relative model change that raises priorities
+    model_push_cap: int = 32  # sweeping: most instances queued per model change
+    refresh_every: int = 20  # [observations] successor index rebuilt at most this often
+    alpha_scale: float = 0.5  # planning step size = alpha_scale * alpha(t) ...
+    alpha_max: float = 0.5  # ... at most this
+    require_support: bool = True  # skip pairs whose predicted s' has no instance near it
+    structure: tuple[str, ...] = LANE_STRUCTURE  # DBN parents (dbn.py syntax)
+    terminal: str = "abs(lateral_offset) > 2.0"  # predicted-terminal predicate on s' ('' none)
+    ridge: float = 1e-3  # RLS prior P0 = I / ridge
+    forgetting: float = 1.0  # RLS forgetting factor in (0, 1] (1: none)
+    error_rate: float = 0.01  # rate of the running residual / error averages
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.structure = tuple(self.structure)
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"strategy={self.strategy!r}: must be one of {list(STRATEGIES)}")
+        for name in ("horizon", "predecessors", "model_push_cap", "refresh_every"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 1")
+        for name in ("min_priority", "model_change_tol", "rollout_noise"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 0")
+        self.budget()  # validates the budget fields
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PlannerConfig:
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown planner parameter(s): {', '.join(unknown)}")
+        return cls(**data)
+
+    def budget(self) -> BudgetConfig:
+        return BudgetConfig(self.budget_mode, self.budget_time, self.budget_updates)
+
+
+@dataclass
+class PlannerStats:
+    """What ibrl_msgs/PlannerStats carries (plus a few diagnostics)."""
+
+    strategy: str = "none"
+    transitions: int = 0
+    rejected: int = 0
+    updates: int = 0
+    updates_last_step: int = 0
+    queue_length: int = 0
+    model_error: float = 0.0
+    budget_used: float = 0.0
+    skipped: int = 0  # simulated pairs without support (not backed up)
+    slices: int = 0
+    last_slice_time: float = 0.0  # [s]
+
+
+def default_action_names(action_dim: int) -> tuple[str, ...]:
+    return (
+        ("steering", "acceleration")[:action_dim]
+        if action_dim <= 2
+        else tuple(f"a{i}" for i in range(action_dim))
+    )
+
+
+def make_model(cfg: PlannerConfig, state_names, action_names, state_scale=None) -> DBNModel:
+    """The DBN of `cfg`; structure lines naming variables not in the state are dropped (a
+    different feature set falls back to full linear nodes)."""
+    names = set(state_names) | set(action_names) | {"reward"}
+    lines = [ln for ln in cfg.structure if ln.split("<-")[0].strip().rstrip("'") in names]
+    return DBNModel(state_names, action_names, lines, cfg.terminal, cfg.ridge, cfg.forgetting,
+                    cfg.error_rate, state_scale)  # fmt: skip
+
+
+class Planner:
+    """Planner(learner, model, strategy, budget): observe() real transitions, plan() a slice."""
+
+    def __init__(
+        self,
+        learner,
+        model: DBNModel,
+        strategy: str = "prioritized_sweeping",
+        budget: Budget | BudgetConfig | None = None,
+        config: PlannerConfig | None = None,
+        clock=time.perf_counter,
+    ) -> None:
+        cfg = config or PlannerConfig(strategy=strategy)
+        if strategy != cfg.strategy:
+            cfg = PlannerConfig.from_dict({**cfg.__dict__, "strategy": strategy})
+        self.cfg = cfg
+        self.learner, self.q, self.model = learner, learner.q, model
+        if model.state_dim != self.q.state_dim or model.action_dim != self.q.action_dim:
+            raise ValueError(
+                f"model dims {model.state_dim}/{model.action_dim} != learner dims "
+                f"{self.q.state_dim}/{self.q.action_dim}"
+            )
+        if budget is None:
+            budget = cfg.budget()
+        self.budget = budget if isinstance(budget, Budget) else Budget(budget, clock)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.propagate = ValuePropagation(learner, model, cfg.alpha_scale, cfg.alpha_max,
+                                          cfg.require_support)  # fmt: skip
+        self.successors = SuccessorIndex(self.q, model, cfg.refresh_every)
+        self.strategy: Strategy = STRATEGIES[cfg.strategy](self)
+        self.stats = PlannerStats(strategy=cfg.strategy)
+        self.last_rejection = ""
+        self.closed = False
+        self._warned_at = -np.inf
+
+    @classmethod
+    def build(cls, learner, config: PlannerConfig | None = None, state_names=None,
+              action_names=None, state_scale=None, clock=time.perf_counter) -> Planner:  # fmt: skip
+        """A planner with a fresh DBN for the learner's dims (names default to the
+        controller's features and the steering action)."""
+        from ibrl_controller.controller import DEFAULT_FEATURES
+
+        cfg = config or PlannerConfig()
+        q = learner.q
+        if state_names is None:
+            state_names = (
+                DEFAULT_FEATURES
+                if q.state_dim == len(DEFAULT_FEATURES)
+                else [f"s{i}" for i in range(q.state_dim)]
+            )
+        action_names = action_names or default_action_names(q.action_dim)
+        model = make_model(cfg, state_names, action_names, state_scale)
+        return cls(learner, model, cfg.strategy, cfg.budget(), cfg, clock)
+
+    # ------------------------------------------------------------------ experience
+    def check(self, s, a, r, s2) -> str:
+        """'' if the transition is usable, else why not (dims or non-finite values)."""
+        ds, da = self.q.state_dim, self.q.action_dim
+        for name, v, n in (("state", s, ds), ("action", a, da), ("next_state", s2, ds)):
+            arr = np.asarray(v, dtype=float) if np.ndim(v) else None
+            if arr is None or arr.shape != (n,):
+                return f"{name}: expected {n} values, got shape {np.shape(v)}"
+            if not np.all(np.isfinite(arr)):
+                return f"{name}: non-finite values"
+        if not np.isfinite(float(r)):
+            return f"reward: non-finite ({r})"
+        return ""
+
+    def observe(self, s, a, r: float, s2, terminal: bool = False) -> bool:
+        """Figure 2 step (3): a real transition updates the model and the strategy's queues.
+        A bad transition is dropped (counted in stats.rejected, throttled warning): False."""
+        if self.closed:
+            return False
+        try:
+            problem = self.check(s, a, r, s2)
+        except (TypeError, ValueError) as exc:
+            problem = f"not numeric ({exc})"
+        if problem:
+            self.stats.rejected += 1
+            self.last_rejection = problem
+            now = time.monotonic()
+            if now - self._warned_at > 5.0:
+                self._warned_at = now
+                _log.warning("planner: dropped a transition: %s", problem)
+            return False
+        s, a, s2 = (np.asarray(v, dtype=float).copy() for v in (s, a, s2))
+        self.model.observe(s, a, float(r), s2, bool(terminal))
+        self.successors.tick()
+        self.strategy.on_observe(s, a, float(r), s2, bool(terminal))
+        self.stats.transitions += 1
+        self.stats.model_error = self.model.error
+        return True
+
+    # ------------------------------------------------------------------ planning
+    def plan(self) -> PlannerStats:
+        """Figure 2 steps (5)-(7): value propagation for pairs chosen by the strategy while
+        the budget allows. Returns the stats (updates_last_step, budget_used, ...)."""
+        st = self.stats
+        if self.closed:
+            st.updates_last_step = 0
+            return st
+        b = self.budget
+        b.start()
+        n = 0  # pairs simulated (the budget counts skipped pairs too: they cost a search)
+        skipped0 = self.propagate.skipped
+        if b.cfg.mode == "time" or b.cfg.updates > 0:
+            self.strategy.begin_slice()
+        while b.allows(n):
+            pick = self.strategy.next_pair()
+            if pick is None:
+                break
+            x, slot = pick
+            result = self.propagate(x)
+            self.strategy.after_backup(x, slot, result)
+            n += 1
+        elapsed = b.elapsed()
+        done = n - (self.propagate.skipped - skipped0)
+        st.updates += done
+        st.updates_last_step = done
+        st.skipped = self.propagate.skipped
+        st.queue_length = self.strategy.queue_length()
+        st.budget_used = b.used(n, elapsed)
+        st.slices += 1
+        st.last_slice_time = elapsed
+        return st
+
+    def begin_trial(self) -> None:
+        """A new trial: no current pair for forward / backward search."""
+        if hasattr(self.strategy, "current"):
+            self.strategy.current = None
+
+    def close(self) -> None:
+        """Stop planning and detach from the learner (the learner is left untouched)."""
+        self.closed = True
+        self.strategy.close()

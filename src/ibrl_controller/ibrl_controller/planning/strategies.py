@@ -1,0 +1,166 @@
+"""How the planner chooses the state-action pairs x_i to simulate (Figure 2 step (6);
+Section 2): random stored pairs (Dyna), forward search from the current pair, backward search
+to the likely predecessors of the current state. Prioritized sweeping is in sweeping.py.
+
+A strategy hands the planner one pair at a time (`next_pair`, None when it has nothing left);
+the planner runs value propagation on it and reports back (`after_backup`).
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from .planner import Planner
+
+
+class Strategy:
+    name = "none"
+    uses_successors = False
+
+    def __init__(self, planner: Planner) -> None:
+        self.p = planner
+
+    def on_observe(self, s, a, r: float, s2, terminal: bool) -> None:
+        """A real transition arrived and the model was updated."""
+
+    def begin_slice(self) -> None:
+        """A planning slice starts (between two control steps)."""
+
+    def next_pair(self) -> tuple[np.ndarray, int] | None:
+        """(x = [s, a], slot or -1) to simulate next, or None when there is nothing to do."""
+        return None
+
+    def after_backup(self, x: np.ndarray, slot: int, backup) -> None:
+        """The pair was backed up (or skipped: backup.skipped)."""
+
+    def queue_length(self) -> int:
+        return 0
+
+    def close(self) -> None:
+        """The planner stops: release anything attached to the learner."""
+
+
+class NoPlanning(Strategy):
+    """Model learning only (the model-free baseline, with model diagnostics)."""
+
+
+class Dyna(Strategy):
+    """Sutton (1990): simulate uniformly random stored state-action pairs (the instances)."""
+
+    name = "dyna"
+
+    def next_pair(self):
+        mem = self.p.q.memory
+        ids = mem.alive_ids()
+        if len(ids) == 0:
+            return None
+        slot = int(ids[self.p.rng.integers(len(ids))])
+        return mem.x[slot].copy(), slot
+
+
+class ForwardSearch(Strategy):
+    """From the current pair x = (s_t, a_t), simulate the next N steps with the model and the
+    greedy policy and back up along the trajectory, the pair furthest from x first (so each
+    backup already sees its successor's new value). Later rollouts in the same slice perturb
+    their first action (rollout_noise, a fraction of the action half-range)."""
+
+    name = "forward"
+
+    def __init__(self, planner: Planner) -> None:
+        super().__init__(planner)
+        self.current: tuple[np.ndarray, np.ndarray, bool] | None = None  # (x_t, s_{t+1}, term)
+        self.pending: list[np.ndarray] = []
+        self.rollouts = 0
+
+    def on_observe(self, s, a, r, s2, terminal):
+        self.current = (np.concatenate([s, a]), np.asarray(s2, float), bool(terminal))
+
+    def begin_slice(self):
+        self.pending, self.rollouts = [], 0
+
+    def _rollout(self) -> list[np.ndarray]:
+        p, q = self.p, self.p.q
+        x0, s, terminal = self.current
+        pairs = []
+        if not terminal:
+            half = 0.5 * (q.action_high - q.action_low)
+            for k in range(p.cfg.horizon):
+                a = q.search.argsup(s, None, None)
+                if k == 0 and self.rollouts > 0:
+                    noise = p.rng.normal(0.0, p.cfg.rollout_noise, q.action_dim) * half
+                    a = np.clip(a + noise, q.action_low, q.action_high)
+                x = np.concatenate([s, a])
+                pairs.append(x)
+                S2, _, T = p.model.predict(s[None], a[None])
+                if T[0] or not np.all(np.isfinite(S2[0])):
+                    break
+                s = S2[0]
+        self.rollouts += 1
+        return [*pairs[::-1], x0]  # furthest first, the current pair last
+
+    def next_pair(self):
+        if self.current is None:
+            return None
+        if not self.pending:
+            self.pending = self._rollout()
+        return self.pending.pop(0), -1
+
+
+class BackwardSearch(Strategy):
+    """From the current state, find the likely predecessors (stored instances whose predicted
+    successor lies near it, weighted by the transition weight) and back them up, most likely
+    first; then their predecessors in turn (weights multiply), best-first, within the slice."""
+
+    name = "backward"
+    uses_successors = True
+
+    def __init__(self, planner: Planner) -> None:
+        super().__init__(planner)
+        self.current: np.ndarray | None = None
+        self.frontier: list = []  # (-weight, seq, state)
+        self.pairs: list = []  # (-weight, seq, slot)
+        self.seen: set[int] = set()
+        self._seq = 0
+        self._weight: dict[int, float] = {}
+
+    def on_observe(self, s, a, r, s2, terminal):
+        self.current = np.asarray(s2, float)
+
+    def begin_slice(self):
+        self.p.successors.refresh()
+        self.frontier, self.pairs, self.seen, self._weight = [], [], set(), {}
+        if self.current is not None:
+            self._push_state(self.current, 1.0)
+
+    def _push_state(self, s, w):
+        self._seq += 1
+        heapq.heappush(self.frontier, (-w, self._seq, s))
+
+    def _expand(self) -> None:
+        p = self.p
+        negw, _, s = heapq.heappop(self.frontier)
+        slots, w = p.successors.predecessors(s[None], p.cfg.predecessors, p.q.cfg.tau_k)
+        for slot, wi in zip(slots[0], w[0]):
+            if slot >= 0 and wi > 0 and int(slot) not in self.seen:
+                self.seen.add(int(slot))
+                self._seq += 1
+                self._weight[int(slot)] = -negw * wi
+                heapq.heappush(self.pairs, (negw * wi, self._seq, int(slot)))
+
+    def next_pair(self):
+        mem = self.p.q.memory
+        while not self.pairs and self.frontier:
+            self._expand()
+        while self.pairs:
+            _, _, slot = heapq.heappop(self.pairs)
+            if mem.alive[slot]:
+                return mem.x[slot].copy(), slot
+        return None
+
+    def after_backup(self, x, slot, backup):
+        if slot >= 0 and not backup.skipped:  # search on from this predecessor's state
+            self._push_state(x[: self.p.q.state_dim].copy(), self._weight.get(slot, 0.0))

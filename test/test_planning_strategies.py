@@ -1,0 +1,218 @@
+"""Planning strategies on the real instance-based Q (planning/): a 1-D chain, budgets, guards,
+bad input, and the headless PlanningController."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.planning import (
+    Budget,
+    BudgetConfig,
+    DBNModel,
+    Planner,
+    PlannerConfig,
+    PlanningController,
+)
+
+N = 20  # chain states 0 .. N-1; moving right from N-2 ends the episode with reward 1
+
+
+def chain(strategy: str, seed: int = 0, updates: int = 5, **kw):
+    """Instances (i, +1) for i = 0..N-2 with Q = 0, and a DBN that has learned the chain:
+    pos' = pos + 1, reward 0, terminal (reward 1) past N - 1.5."""
+    cfg = LearnerConfig(value_estimator="single", alpha_initial=1.0, alpha_floor=1.0,
+                        visit_exponent=0.0, bandwidth=0.07, scaling="ranges", sigma_mode="off",
+                        epsilon_initial=0.0, epsilon_floor=0.0)  # fmt: skip
+    learner = IBRLLearner(1, [-1.0], [1.0], cfg, [0.0], [N - 1.0], seed=seed)
+    x = np.column_stack([np.arange(N - 1.0), np.ones(N - 1)])
+    slots = learner.q.add_instances(x, np.zeros(N - 1))
+    learner.q.index.rebuild()
+    model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"],
+                     terminal=f"pos > {N - 1.5}", ridge=1e-6)  # fmt: skip
+    for _ in range(3):
+        for i in range(N - 1):
+            end = i == N - 2
+            model.observe(np.array([i]), np.array([1.0]), 1.0 if end else 0.0,
+                          np.array([i + 1.0]), end)  # fmt: skip
+    pc = PlannerConfig(strategy=strategy, budget_updates=updates, alpha_scale=1.0,
+                       alpha_max=1.0, seed=seed, **kw)  # fmt: skip
+    planner = Planner(learner, model, strategy, pc.budget(), pc)
+    return learner, planner, slots, x
+
+
+def q_at(learner, x, i):
+    return float(learner.q.predict(x[i][None])[0])
+
+
+def updates_to_reach_start(strategy: str, seed: int, limit: int = 3000) -> int:
+    learner, planner, _slots, x = chain(strategy, seed, updates=1)
+    learner.q.update(x[N - 2], 1.0)  # the real step meets the new reward at the end
+    n = 0
+    while q_at(learner, x, 0) < 0.3 * learner.cfg.gamma ** (N - 2) and n < limit:
+        planner.observe(x[N - 2][:1], x[N - 2][1:], 1.0, [N - 1.0], True)
+        planner.plan()
+        n = planner.stats.updates + planner.stats.skipped
+    return n
+
+
+def test_priorities_order_on_the_chain():
+    learner, planner, slots, x = chain("prioritized_sweeping")
+    ps = planner.strategy
+    learner.q.update(x[N - 2], 1.0)  # value change at the end of the chain
+    planner.successors.refresh(force=True)
+    ps.sweep_value_changes()
+    pr = [ps.priority(s) for s in slots]
+    assert pr[N - 3] > 0
+    assert pr[N - 3] > pr[N - 4] >= pr[N - 5]  # nearer the change, higher
+    assert all(p == 0 for p in pr[: N - 6])  # far away: nothing queued
+    assert ps.pop() == slots[N - 3]  # the highest priority is simulated first
+
+
+def test_sweeping_propagates_a_new_reward_faster_than_dyna():
+    n_ps = updates_to_reach_start("prioritized_sweeping", 0)
+    n_dyna = [updates_to_reach_start("dyna", seed) for seed in range(3)]
+    assert n_ps < 3 * N  # about one sweep back along the chain
+    assert n_ps < min(n_dyna) / 2, (n_ps, n_dyna)
+
+
+@pytest.mark.parametrize("strategy", ["dyna", "forward", "backward", "prioritized_sweeping"])
+def test_every_strategy_updates_q_and_keeps_memory_consistent(strategy):
+    learner, planner, _slots, x = chain(strategy, updates=8)
+    learner.q.update(x[N - 2], 1.0)
+    before = learner.q.instances().q.copy()
+    for i in range(N - 1):  # drive along the chain: current pair (i, +1)
+        planner.observe(x[i][:1], x[i][1:], 1.0 if i == N - 2 else 0.0, [i + 1.0], i == N - 2)
+        planner.plan()
+    after = learner.q.instances().q
+    assert planner.stats.updates > 0
+    assert not np.allclose(before, after)
+    assert np.all(after <= 1.05)  # targets are bounded by the observed rewards
+    learner.q.check_consistency()
+
+
+def test_update_budget_is_exact():
+    _learner, planner, _, _ = chain("dyna", updates=7)
+    for _ in range(3):
+        skipped = planner.stats.skipped
+        st = planner.plan()
+        assert st.updates_last_step + st.skipped - skipped == 7 and st.budget_used == 1.0
+    assert planner.stats.updates + planner.stats.skipped == 21
+
+
+class FakeClock:
+    """Advances 1 ms per reading: the budget sees updates of known cost."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        self.t += 1e-3
+        return self.t
+
+
+def test_time_budget_is_respected_with_a_fake_clock():
+    clock = FakeClock()
+    _learner, planner, _, _ = chain("dyna")
+    planner.budget = Budget(BudgetConfig("time", time=0.010), clock)
+    for _ in range(5):
+        skipped = planner.stats.skipped
+        st = planner.plan()
+        assert st.last_slice_time <= 0.010 + 1e-12
+        assert 1 <= st.updates_last_step + st.skipped - skipped <= 10
+        assert 0.5 <= st.budget_used <= 1.0
+
+
+def test_time_budget_is_respected_on_the_real_clock():
+    _learner, planner, _, _ = chain("dyna")
+    planner.budget = Budget(BudgetConfig("time", time=0.02))
+    over = []
+    for _ in range(20):
+        st = planner.plan()
+        over.append(st.last_slice_time - 0.02)
+        assert 0.0 <= st.budget_used <= 1.0
+    # the slice stops before an update that would not fit (a loaded machine can still
+    # stretch one update: the typical slice, not the worst, is checked)
+    assert np.median(over) <= planner.budget.update_cost + 1e-3
+
+
+def test_budget_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="budget_mode"):
+        BudgetConfig("sometimes")
+    with pytest.raises(ValueError, match="budget_updates"):
+        BudgetConfig("updates", updates=-1)
+    with pytest.raises(ValueError, match="strategy"):
+        PlannerConfig(strategy="magic")
+
+
+@pytest.mark.parametrize(
+    "s, a, r, s2, why",
+    [
+        ([0.0, 1.0], [1.0], 0.0, [1.0], "state"),
+        ([0.0], [1.0, 2.0], 0.0, [1.0], "action"),
+        ([0.0], [1.0], 0.0, [np.nan], "next_state"),
+        ([0.0], [np.inf], 0.0, [1.0], "action"),
+        ([0.0], [1.0], float("nan"), [1.0], "reward"),
+        ("abc", [1.0], 0.0, [1.0], "state"),
+    ],
+)
+def test_bad_transitions_are_dropped_and_counted(s, a, r, s2, why):
+    learner, planner, _, _ = chain("prioritized_sweeping")
+    theta = [n.theta.copy() for n in planner.model.nodes]
+    version, n_tr = planner.model.version, planner.stats.transitions
+    assert planner.observe(s, a, r, s2, False) is False
+    assert planner.stats.rejected == 1 and why in planner.last_rejection
+    assert planner.model.version == version and planner.stats.transitions == n_tr
+    assert all(np.array_equal(t, n.theta) for t, n in zip(theta, planner.model.nodes))
+    learner.q.check_consistency()
+
+
+def test_planning_never_drives_values_above_the_reward_bound():
+    """Failure mode 6 guard: with rewards <= 0 a planned target is never positive."""
+    learner, _, _, x = chain("dyna")
+    model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"], ridge=1e-6)
+    cfg = PlannerConfig(strategy="dyna", budget_updates=20, alpha_scale=1.0, alpha_max=1.0)
+    planner = Planner(learner, model, "dyna", cfg.budget(), cfg)
+    for i in range(N - 1):  # rewards all negative this time
+        planner.observe(x[i][:1], x[i][1:], -0.01, [i + 1.0], False)
+    learner.q.memory.q[:, learner.q.memory.alive_ids()] = 0.5  # an over-estimated start
+    for _ in range(40):
+        planner.plan()
+    assert np.max(learner.q.instances().q) < 0.5
+    _lo, hi = planner.propagate.bounds()
+    assert hi <= 0.0
+
+
+def test_closed_planner_detaches_from_the_learner():
+    learner, planner, _slots, x = chain("prioritized_sweeping")
+    planner.close()
+    learner.q.update(x[N - 2], 1.0)  # the listener must be a no-op now
+    assert planner.strategy._changed == []
+    assert planner.plan().updates_last_step == 0
+    assert planner.observe(x[0][:1], x[0][1:], 0.0, [1.0]) is False
+    learner.q.check_consistency()
+
+
+@pytest.mark.parametrize("strategy", ["dyna", "prioritized_sweeping"])
+def test_planning_controller_trains_headless(strategy):
+    from highway_sim.schedule import TrialSchedule
+    from highway_sim.simulator import SimConfig, Simulator
+    from ibrl_controller.controller import ControllerConfig, ControllerCore
+    from ibrl_controller.training import train
+
+    def run():
+        sim = Simulator(SimConfig(track="oval", speed=25.0, max_trial_time=4.0), seed=0)
+        core = ControllerCore(ControllerConfig(seed=0))
+        lo, hi = core.features.nominal_ranges()
+        planner = Planner.build(core.learner, PlannerConfig(strategy=strategy, budget_updates=3),
+                                state_scale=(hi - lo) / 2)  # fmt: skip
+        recs = train(sim, PlanningController(core, planner), TrialSchedule.single("oval", 25), 4)
+        steps = sum(r.summary.steps for r in recs)
+        return [r.summary.total_reward for r in recs], planner, core, steps
+
+    rewards, planner, core, steps = run()
+    assert planner.stats.transitions == steps  # one per simulated step
+    assert planner.stats.updates > 0 and planner.model.error < 0.5
+    core.learner.q.check_consistency()
+    assert run()[0] == rewards  # same seed, same result
