@@ -3,6 +3,9 @@
     source scripts/env.sh
     .venv/bin/python bench/bench_sim_lockstep.py [--steps 1000] [--runs 5] [--skip-inprocess]
 
+Each configuration runs with both executors the executables offer (`--executor events`, the
+default, and `--executor single`).
+
 A round trip is one control step: the simulator publishes state, lane geometry, reward and
 /clock, the controller pairs state + lane and answers with a command, the simulator steps.
 
@@ -10,10 +13,10 @@ Processes: the two executables run as separate processes (as `ros2 run` would st
 a private ROS_DOMAIN_ID on loopback. Each "run" is one trial of exactly --steps steps
 (max_trial_time = steps * dt, on the open `straight` track so no trial leaves the road); this
 script only listens to /sim/trial_result and times consecutive results, so it adds nothing to
-the loop. The first trial (discovery, start-up) is not counted. Each interval includes the
+the loop. The first trial received (discovery, start-up) is not counted. Each interval includes the
 terminal ack and the reset of the next trial, as a training run would.
 
-In-process: both nodes in one single-threaded executor in this process (no inter-process
+In-process: both nodes in one executor in this process (no inter-process
 transport, but still DDS), for comparison.
 
 Target: >= 500 round trips/s between processes. Prints figures; asserts nothing.
@@ -22,6 +25,7 @@ Target: >= 500 round trips/s between processes. Prints figures; asserts nothing.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import shutil
 import statistics
@@ -67,11 +71,13 @@ def executable(name: str) -> list[str]:
 
 def rates_from_results(stamps: list[float], steps: int) -> list[float]:
     """Round trips per wall second between consecutive trial results (the first is warm-up)."""
-    return [steps / (b - a) for a, b in zip(stamps, stamps[1:], strict=False)]
+    return [steps / (b - a) for a, b in itertools.pairwise(stamps)]
 
 
-def bench_processes(steps: int, runs: int, timeout: float) -> tuple[list[float], float]:
-    """(rates of each counted trial, CPU seconds of the two child processes per step)."""
+def bench_processes(
+    steps: int, runs: int, timeout: float, executor: str = "events"
+) -> tuple[list[float], float]:
+    """(rates of each counted trial, CPU seconds of the two child processes per counted step)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
@@ -86,18 +92,27 @@ def bench_processes(steps: int, runs: int, timeout: float) -> tuple[list[float],
     ex.add_node(node)
     stamps: list[float] = []
     steps_seen: list[int] = []
+    cpu: list[float] = []  # CPU seconds of both children at each result
 
     def on_result(msg) -> None:
         stamps.append(time.perf_counter())
         steps_seen.append(msg.steps)
+        cpu.append(_cpu_seconds(sim.pid) + _cpu_seconds(ctrl.pid))
 
     node.create_subscription(TrialResult, "/sim/trial_result", on_result, STATE_QOS)
-    ros_args = ["--ros-args", "--params-file", str(REPO / "config" / "highway_sim.yaml")]
-    for p in sim_params(steps, runs + 1):
+    ros_args = [
+        "--executor",
+        executor,
+        "--ros-args",
+        "--params-file",
+        str(REPO / "config" / "highway_sim.yaml"),
+    ]
+    for p in sim_params(steps, 0):  # run until stopped: the listener may miss the first result
         ros_args += ["-p", p]
     env = ros_env()
-    log = tempfile.TemporaryFile(mode="w+")
-    ctrl = subprocess.Popen(executable("handcoded_controller_node"), env=env, stdout=log,
+    log = tempfile.TemporaryFile(mode="w+")  # noqa: SIM115 - read on failure, then dropped
+    ctrl = subprocess.Popen([*executable("handcoded_controller_node"), "--executor", executor],
+                            env=env, stdout=log,
                             stderr=subprocess.STDOUT)  # fmt: skip
     sim = subprocess.Popen(executable("highway_sim_node") + ros_args, env=env, stdout=log,
                            stderr=subprocess.STDOUT)  # fmt: skip
@@ -105,7 +120,6 @@ def bench_processes(steps: int, runs: int, timeout: float) -> tuple[list[float],
         deadline = time.monotonic() + timeout
         while len(stamps) < runs + 1 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.1)
-        cpu = _cpu_seconds(sim.pid) + _cpu_seconds(ctrl.pid)
     finally:
         for proc in (sim, ctrl):
             proc.send_signal(2)
@@ -122,7 +136,7 @@ def bench_processes(steps: int, runs: int, timeout: float) -> tuple[list[float],
         raise SystemExit(f"only {len(stamps)} trials finished in {timeout} s:\n{log.read()}")
     if any(s != steps for s in steps_seen):
         raise SystemExit(f"a trial ended early (steps {steps_seen}): not a clean benchmark")
-    return rates_from_results(stamps, steps), cpu / (steps * (runs + 1))
+    return rates_from_results(stamps, steps), (cpu[-1] - cpu[0]) / (steps * runs)
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -134,9 +148,10 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def bench_in_process(steps: int, runs: int, timeout: float) -> list[float]:
+def bench_in_process(steps: int, runs: int, timeout: float, executor: str) -> list[float]:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
 
     from highway_sim.handcoded_node import HandcodedControllerNode
     from highway_sim.sim_node import STATE_QOS, HighwaySimNode
@@ -144,7 +159,7 @@ def bench_in_process(steps: int, runs: int, timeout: float) -> list[float]:
 
     context = rclpy.Context()
     rclpy.init(context=context)
-    ex = SingleThreadedExecutor(context=context)
+    ex = (EventsExecutor if executor == "events" else SingleThreadedExecutor)(context=context)
     stamps: list[float] = []
     overrides = []
     for p in sim_params(steps, runs + 1):
@@ -191,18 +206,23 @@ def main() -> None:
         print(f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}")
     print(f"{args.runs} runs of {args.steps} lockstep steps (+1 warm-up run)\n")
     rows = []
-    rates, cpu_per_step = bench_processes(args.steps, args.runs, args.timeout)
-    rows.append(("separate processes (DDS)", rates))
+    for executor in ("events", "single"):
+        rates, cpu_per_step = bench_processes(args.steps, args.runs, args.timeout, executor)
+        rows.append((f"separate processes, {executor}", rates, cpu_per_step))
     if not args.skip_inprocess:
-        rows.append(("one process, one executor", bench_in_process(args.steps, args.runs,
-                                                                   args.timeout)))  # fmt: skip
-    print(f"| {'configuration':<27} | round trips/s (median) | min-max | target |")
-    print(f"|{'-' * 29}|------------------------|---------|--------|")
-    for name, r in rows:
+        for executor in ("events", "single"):
+            rates = bench_in_process(args.steps, args.runs, args.timeout, executor)
+            rows.append((f"one process, {executor}", rates, None))
+    print("| configuration (executor) | round trips/s, median | min-max | CPU ms/step | target |")
+    print("|---|---|---|---|---|")
+    for name, r, cpu in rows:
         med = statistics.median(r)
         mark = ("ok" if med >= TARGET else "MISSED") if "separate" in name else "-"
-        print(f"| {name:<27} | {med:>22,.0f} | {min(r):,.0f}-{max(r):,.0f} | {mark} |")
-    print(f"\nCPU per step, simulator + controller processes: {cpu_per_step * 1e3:.2f} ms")
+        cpu_text = f"{cpu * 1e3:.2f}" if cpu is not None else "-"
+        print(f"| {name} | {med:,.0f} | {min(r):,.0f}-{max(r):,.0f} | {cpu_text} | {mark} |")
+    print("\nCPU ms/step: user + system time of the simulator and controller processes together.")
+    print("'events' is the executables' default (rclpy EventsExecutor); 'single' is")
+    print("SingleThreadedExecutor (`--executor single`).")
 
 
 if __name__ == "__main__":

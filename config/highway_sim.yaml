@@ -25,3 +25,14 @@ highway_sim_node:
     max_acceleration: 3.0      # [m/s^2]
     wheelbase: 2.8             # [m] W of the simple model
     vehicle_params_file: ""    # complex-model parameters; "" = built-in defaults (= config/vehicle_complex.yaml)
+    # ---- the node's own parameters (highway_sim_node; the core ignores them) ----
+    mode: "lockstep"           # lockstep: step on each answered state (deterministic, as fast as the
+                               #   controller); realtime: step every dt of wall time with the latest command
+    publish_clock: true        # publish /clock (rosgraph_msgs/Clock) with the simulation time
+    resend_period: 0.5         # [s] lockstep: re-send a state left unanswered this long
+    command_timeout: 0.5       # [s] realtime: with no valid command this long, coast and steer straight
+    max_trials: 0              # stop stepping after this many trials (off_road or timeout); 0 = forever
+    road_spacing: 2.0          # [m] sample spacing of the /sim/road polyline (latched)
+    schedule_tracks: [""]      # tracks cycled over trials, e.g. ["oval", "winding"]; [""] = `track`
+    schedule_speeds: [0.0]     # [m/s] speeds cycled over trials, e.g. [15.0, 25.0, 35.0]; [0.0] = `speed`
+    schedule_order: "cycle"    # cycle: trial i = combination i mod n (tracks vary fastest); random: seeded by `seed`

@@ -6,17 +6,14 @@ Subscribes /vehicle/state and /lane/geometry, answers every complete step on
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from highway_sim import ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.handcoded import HandcodedController, load_handcoded_gains
-from highway_sim.sim_node import STATE_QOS
+from highway_sim.sim_node import STATE_QOS, spin_main
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_msgs.msg import LaneGeometry, VehicleCommand, VehicleState
 
@@ -63,25 +60,13 @@ class HandcodedControllerNode(Node):
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    parser = argparse.ArgumentParser(
-        prog="handcoded_controller_node",
-        description="Hand-coded lane-following controller node (gains: --ros-args "
-        "--params-file config/handcoded.yaml).",
+    return spin_main(
+        "handcoded_controller_node",
+        "Hand-coded lane-following controller node (gains: --ros-args "
+        "-p gains_file:=config/handcoded.yaml).",
+        HandcodedControllerNode,
+        argv,
     )
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = HandcodedControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == "__main__":

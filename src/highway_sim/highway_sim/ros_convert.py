@@ -43,8 +43,10 @@ def stamp(t: float) -> Time:
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def descriptor(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description)
+def descriptor(description: str, dynamic_typing: bool = False) -> ParameterDescriptor:
+    """A parameter's descriptor. dynamic_typing lets any type through to the node's own
+    validation (SimConfig names the parameter; rclpy would reject `speed:=30` as an int)."""
+    return ParameterDescriptor(description=description, dynamic_typing=dynamic_typing)
 
 
 def core_parameter_defaults() -> dict[str, tuple[object, str]]:

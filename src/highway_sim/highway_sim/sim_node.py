@@ -7,30 +7,44 @@ Serves     /sim/reset
 
 Modes
   lockstep  publish the state of step k, wait for the command answering (trial, step k),
-            then advance: deterministic and as fast as the controller allows. The state is
-            re-sent every `resend_period` s while unanswered, so a late subscriber or a lost
+            then advance: deterministic and as fast as the controller allows. A state left
+            unanswered for `resend_period` s is re-sent, so a late subscriber or a lost
             sample never stalls the loop. Terminal states are answered too (an ack) before
             the next trial starts, so a controller sees every trial end before the next begins.
-  realtime  a timer at 1/dt advances with the latest valid command; with no command for
-            `command_timeout` s the car coasts and steers straight, with a warning.
+  realtime  a timer at 1/dt (wall clock) advances with the latest valid command; with no valid
+            command for `command_timeout` s the car coasts and steers straight, with a
+            warning, until commands return.
+
+Bad input never reaches the dynamics: a non-finite command is dropped (throttled warning),
+an out-of-range one is clamped to the limits by the core (throttled warning), a reset naming
+an unknown track or dynamics is refused with the valid names, and a bad parameter stops the
+node at start with a message naming it (exit status 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from highway_sim import ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.schedule import TrialSchedule
 from highway_sim.simulator import Simulator, sim_config_from_params
-from highway_sim.track_library import TRACK_NAMES, resolve_track
+from highway_sim.track_library import TRACK_NAMES
 from ibrl_msgs.msg import VehicleCommand
 from ibrl_msgs.srv import ResetTrial
 
@@ -38,35 +52,82 @@ STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
+WARN_THROTTLE = 5.0  # [s] between repeats of one bad-input warning
 
+
+def _opt(default, doc: str):
+    return field(default=default, metadata={"doc": doc})
+
+
+@dataclass(frozen=True)
+class NodeOptions:
+    """The node's own parameters (the core's come from SimConfig); validated at start."""
+
+    mode: str = _opt("lockstep", "lockstep | realtime")
+    publish_clock: bool = _opt(True, "publish /clock with the simulation time")
+    resend_period: float = _opt(0.5, "[s] lockstep: re-send a state unanswered this long")
+    command_timeout: float = _opt(0.5, "[s] realtime: coast, steer straight after this long")
+    max_trials: int = _opt(0, "stop stepping after this many trials (0 = run forever)")
+    road_spacing: float = _opt(2.0, "[m] sample spacing of the /sim/road polyline")
+    schedule_tracks: tuple = _opt(("",), "tracks cycled over trials ([''] = parameter 'track')")
+    schedule_speeds: tuple = _opt((0.0,), "[m/s] speeds cycled ([0.0] = parameter 'speed')")
+    schedule_order: str = _opt("cycle", "cycle | random (seeded by 'seed')")
+
+    def __post_init__(self) -> None:
+        _check(self.mode in ("lockstep", "realtime"), "mode", "'lockstep' or 'realtime'", self.mode)
+        _check(isinstance(self.publish_clock, bool), "publish_clock", "true or false",
+               self.publish_clock)  # fmt: skip
+        for name in ("resend_period", "command_timeout", "road_spacing"):
+            v = getattr(self, name)
+            _check(_number(v) and v > 0, name, "a finite number > 0", v)
+        m = self.max_trials
+        _check(isinstance(m, int) and not isinstance(m, bool) and m >= 0, "max_trials",
+               "an integer >= 0", m)  # fmt: skip
+        _check(all(isinstance(t, str) for t in self.schedule_tracks), "schedule_tracks",
+               "a list of track names ('' = parameter 'track')", self.schedule_tracks)  # fmt: skip
+        _check(all(_number(v) and v >= 0 for v in self.schedule_speeds), "schedule_speeds",
+               "a list of speeds >= 0 (0 = parameter 'speed')", self.schedule_speeds)  # fmt: skip
+        _check(self.schedule_order in ("cycle", "random"), "schedule_order",
+               "'cycle' or 'random'", self.schedule_order)  # fmt: skip
+
+    def schedule(self, track: str, speed: float, seed: int) -> TrialSchedule:
+        tracks = [t for t in self.schedule_tracks if t] or [track]
+        speeds = [float(v) for v in self.schedule_speeds if v > 0] or [speed]
+        try:
+            return TrialSchedule.of(tracks, speeds, order=self.schedule_order, seed=seed)
+        except ValueError as exc:
+            name = "schedule_tracks" if any(self.schedule_tracks) else "track"
+            raise ValueError(f"parameter {name!r}: {exc}") from None
+
+
+def _number(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check(ok: bool, name: str, expected: str, value) -> None:
+    if not ok:
+        raise ValueError(f"parameter {name!r} must be {expected}, got {value!r}")
+
+
+# name: (default, description), as the ibrl CLI and the docs list them
 NODE_PARAMETERS = {
-    # name: (default, description); the simulator core's parameters come from SimConfig
-    "mode": ("lockstep", "lockstep | realtime"),
-    "publish_clock": (True, "publish /clock with the simulation time"),
-    "resend_period": (0.5, "[s] lockstep: re-send an unanswered state after this wall time"),
-    "command_timeout": (0.5, "[s] realtime: coast and steer straight after this long unanswered"),
-    "max_trials": (0, "stop stepping after this many trials (0 = run forever)"),
-    "road_spacing": (2.0, "[m] sample spacing of the /sim/road polyline"),
-    "schedule_tracks": ([""], "tracks cycled over trials ([''] = the 'track' parameter)"),
-    "schedule_speeds": ([0.0], "[m/s] speeds cycled over trials ([0.0] = the 'speed' parameter)"),
-    "schedule_order": ("cycle", "cycle | random (seeded by 'seed')"),
+    f.name: (list(f.default) if isinstance(f.default, tuple) else f.default, f.metadata["doc"])
+    for f in fields(NodeOptions)
 }
 
 
 class HighwaySimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("highway_sim_node", **kwargs)
-        self._declare_parameters()
-        self.mode = self.get_parameter("mode").value
-        if self.mode not in ("lockstep", "realtime"):
-            raise ValueError(
-                f"parameter 'mode' must be 'lockstep' or 'realtime', got {self.mode!r}"
-            )
-        config = sim_config_from_params(self._core_params())
-        self.schedule = self._schedule(config)
-        self.sim = Simulator(config)
-        self.max_trials = int(self.get_parameter("max_trials").value)
-        self.trials_done = 0
+        params = self._declare_parameters()
+        self.options = NodeOptions(**{n: params[n] for n in NODE_PARAMETERS})
+        config = sim_config_from_params(params)
+        self.schedule = self.options.schedule(config.track, config.speed, config.seed)
+        self.mode = self.options.mode
+        self.max_trials = self.options.max_trials
+        track, speed = self.schedule.trial(0)
+        self.sim = Simulator(config.replace(track=track, speed=speed))
+        self.trials_done = 0  # trials ended by off_road or timeout (what max_trials counts)
 
         self.pub_state = self.create_publisher(
             ros_convert.VehicleState, "/vehicle/state", STATE_QOS
@@ -78,75 +139,83 @@ class HighwaySimNode(Node):
         )
         self.pub_road = self.create_publisher(ros_convert.Road, "/sim/road", LATCHED_QOS)
         self.pub_clock = None
-        if self.get_parameter("publish_clock").value:
+        if self.options.publish_clock:
             self.pub_clock = self.create_publisher(ros_convert.Clock, "/clock", STATE_QOS)
         self.create_subscription(VehicleCommand, "/vehicle/command", self._on_command, STATE_QOS)
         self.create_service(ResetTrial, "/sim/reset", self._on_reset)
 
         self.sim_time = 0.0  # [s] simulation clock over all trials (stamps, /clock)
-        self.command = (0.0, 0.0)  # latest valid command (realtime)
-        self.last_command_wall = None
+        self.command = (0.0, 0.0)  # realtime: latest valid command (coast until one comes)
+        self.last_command_wall = time.monotonic()  # realtime: when it came (the timeout's start)
+        self.coasting = False  # realtime: in a command timeout
         self.awaiting_ack_of_terminal = False
+        self.answered = False  # lockstep: the current state's command has arrived
+        self.published_wall = 0.0  # monotonic time the current state was (re)published
         self.pending_reward = None  # reward of the step that led to the current state
-        track, speed = self.schedule.trial(0)
-        self.observation = self.sim.reset(track=track, speed=speed)
+        self.observation = self.sim.reset()
         self._publish_road()
         self._publish_observation()
 
+        # Timers run on the steady clock: wall rate even under use_sim_time (/clock is ours).
+        steady = RosClock(clock_type=ClockType.STEADY_TIME)
         if self.mode == "lockstep":
-            period = float(self.get_parameter("resend_period").value)
-            self.create_timer(period, self._resend_unanswered)
-            self.answered = False
+            self.create_timer(self.options.resend_period / 2, self._resend_unanswered, clock=steady)
         else:
-            self.create_timer(self.sim.config.dt, self._realtime_tick)
+            self.create_timer(self.sim.config.dt, self._realtime_tick, clock=steady)
         self.get_logger().info(
             f"{self.mode} on '{self.sim.config.track}', {self.sim.config.dynamics} dynamics, "
             f"{self.sim.config.speed:.1f} m/s, dt {self.sim.config.dt:.3f} s"
         )
 
     # ---- parameters ------------------------------------------------------------------
-    def _declare_parameters(self) -> None:
-        for name, (default, description) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ros_convert.descriptor(description))
-        for name, (default, description) in ros_convert.core_parameter_defaults().items():
-            self.declare_parameter(name, default, ros_convert.descriptor(description))
+    def _declare_parameters(self) -> dict:
+        """Declare every parameter; return their values. Types are checked by NodeOptions
+        and SimConfig (so `speed:=30` works and `speed:=abc` names the parameter)."""
+        specs = {**NODE_PARAMETERS, **ros_convert.core_parameter_defaults()}
+        for name, (default, description) in specs.items():
+            self.declare_parameter(
+                name, default, ros_convert.descriptor(description, dynamic_typing=True)
+            )
+        values = {name: self.get_parameter(name).value for name in specs}
+        for name in ("schedule_tracks", "schedule_speeds"):
+            values[name] = (
+                tuple(values[name]) if isinstance(values[name], list) else (values[name],)
+            )
+        return values
 
-    def _core_params(self) -> dict:
-        return {n: self.get_parameter(n).value for n in ros_convert.core_parameter_defaults()}
-
-    def _schedule(self, config) -> TrialSchedule:
-        tracks = [t for t in self.get_parameter("schedule_tracks").value if t] or [config.track]
-        speeds = [v for v in self.get_parameter("schedule_speeds").value if v > 0] or [config.speed]
-        order = self.get_parameter("schedule_order").value
-        return TrialSchedule.of(tracks, speeds, order=order, seed=config.seed)
+    @property
+    def idle(self) -> bool:
+        """max_trials trials have ended: nothing more is stepped."""
+        return bool(self.max_trials) and self.trials_done >= self.max_trials
 
     # ---- publishing ------------------------------------------------------------------
     def _publish_road(self) -> None:
-        spacing = float(self.get_parameter("road_spacing").value)
-        self.pub_road.publish(ros_convert.road_msg(self.sim, spacing, self.sim_time))
+        self.pub_road.publish(
+            ros_convert.road_msg(self.sim, self.options.road_spacing, self.sim_time)
+        )
 
     def _publish_observation(self) -> None:
-        obs = self.observation
-        self.pub_state.publish(ros_convert.state_msg(obs, self.sim_time))
-        self.pub_lane.publish(ros_convert.lane_msg(obs, self.sim_time))
+        obs, t = self.observation, self.sim_time
+        self.pub_state.publish(ros_convert.state_msg(obs, t))
+        self.pub_lane.publish(ros_convert.lane_msg(obs, t))
         if self.pending_reward is not None:
             reward, terminal, truncated = self.pending_reward
-            self.pub_reward.publish(
-                ros_convert.reward_msg(obs, reward, terminal, truncated, self.sim_time)
-            )
+            self.pub_reward.publish(ros_convert.reward_msg(obs, reward, terminal, truncated, t))
         if self.pub_clock is not None:
-            self.pub_clock.publish(ros_convert.clock_msg(self.sim_time))
+            self.pub_clock.publish(ros_convert.clock_msg(t))
+        self.published_wall = time.monotonic()
 
     # ---- stepping --------------------------------------------------------------------
     def _advance(self, steering: float, acceleration: float) -> None:
         """One control step of the core, then publish what it produced."""
-        if self.max_trials and self.trials_done >= self.max_trials:
-            return
         result = self.sim.step(steering, acceleration)
         if result.clamped:
+            cfg = self.sim.config
             self.get_logger().warning(
-                f"command ({steering:.4g} rad, {acceleration:.4g} m/s²) clamped to the limits",
-                throttle_duration_sec=5.0,
+                f"command (steering {steering:.4g} rad, acceleration {acceleration:.4g} m/s²) "
+                f"clamped to |steering| <= {cfg.max_steering:g}, "
+                f"{cfg.min_acceleration:g} <= acceleration <= {cfg.max_acceleration:g}",
+                throttle_duration_sec=WARN_THROTTLE,
             )
         self.sim_time += self.sim.config.dt
         self.observation = result.observation
@@ -164,102 +233,115 @@ class HighwaySimNode(Node):
             f"reward {summary.total_reward:.3f}, {summary.duration:.1f} s, "
             f"RMS lateral {summary.rms_lateral_error:.3f} m"
         )
-        if self.mode == "lockstep":
+        if self.idle:
+            self.get_logger().info(f"max_trials={self.max_trials} reached; idle")
+        elif self.mode == "lockstep":
             self.awaiting_ack_of_terminal = True  # next trial starts when this state is answered
         else:
             self._start_next_trial()
 
     def _start_next_trial(self, **reset_args) -> None:
-        self.awaiting_ack_of_terminal = False
-        if self.max_trials and self.trials_done >= self.max_trials:
-            self.get_logger().info(f"max_trials={self.max_trials} reached; idle")
-            return
+        """Reset the core (the schedule's next trial, or `reset_args` from /sim/reset) and
+        publish the new trial's first state. Raises ValueError for bad reset_args, before
+        anything changes."""
         track_before = self.sim.config.track
         if not reset_args:  # the schedule decides; a /sim/reset request decides itself
             track, speed = self.schedule.trial(self.sim.trial + 1)
             reset_args = {"track": track, "speed": speed}
+        was_active = self.sim.active
         self.observation = self.sim.reset(**reset_args)
+        if was_active:  # a /sim/reset interrupted a running trial
+            self.pub_result.publish(
+                ros_convert.trial_result_msg(self.sim.last_summary, self.sim_time)
+            )
+        self.awaiting_ack_of_terminal = False
         self.pending_reward = None
+        self.sim_time += self.sim.config.dt  # a tick per trial boundary: unique state stamps
         if self.sim.config.track != track_before:
             self._publish_road()
+        self.answered = False
         self._publish_observation()
-        if self.mode == "lockstep":
-            self.answered = False
 
     # ---- callbacks -------------------------------------------------------------------
     def _on_command(self, msg: VehicleCommand) -> None:
         steering, acceleration = msg.steering_angle, msg.acceleration
         if not (math.isfinite(steering) and math.isfinite(acceleration)):
             self.get_logger().warning(
-                f"rejected non-finite command (steering={steering}, acceleration={acceleration})",
-                throttle_duration_sec=5.0,
+                f"rejected non-finite command (steering={steering}, acceleration={acceleration})"
+                f" for trial {msg.trial} step {msg.step}",
+                throttle_duration_sec=WARN_THROTTLE,
             )
             return
         if self.mode == "realtime":
             self.command = (steering, acceleration)
-            self.last_command_wall = self.get_clock().now()
+            self.last_command_wall = time.monotonic()
             return
         obs = self.observation
-        if msg.trial != obs.trial or msg.step != obs.step or self.answered:
-            return  # an answer to an older state (or a duplicate): not for this step
+        if self.answered or self.idle or msg.trial != obs.trial or msg.step != obs.step:
+            return  # an answer to an older state, a duplicate, or nothing left to run
         self.answered = True
         if self.awaiting_ack_of_terminal:
             self._start_next_trial()
-            return
-        self._advance(steering, acceleration)
-        self.answered = False
+        else:
+            self._advance(steering, acceleration)
+            self.answered = False
 
     def _resend_unanswered(self) -> None:
-        if not self.answered and not (self.max_trials and self.trials_done >= self.max_trials):
+        waited = time.monotonic() - self.published_wall
+        if not self.answered and not self.idle and waited >= self.options.resend_period:
             self._publish_observation()
 
     def _realtime_tick(self) -> None:
-        timeout = float(self.get_parameter("command_timeout").value)
-        now = self.get_clock().now()
-        fresh = (
-            self.last_command_wall is not None
-            and (now - self.last_command_wall).nanoseconds * 1e-9 <= timeout
-        )
-        if not fresh:
-            self.get_logger().warning(
-                f"no valid command for {timeout:.2f} s: coasting, steering straight",
-                throttle_duration_sec=5.0,
-            )
+        if self.idle:
+            return
+        timeout = self.options.command_timeout
+        if time.monotonic() - self.last_command_wall > timeout:
+            if not self.coasting:
+                self.coasting = True
+                self.get_logger().warning(
+                    f"no valid command for {timeout:.2f} s: coasting, steering straight"
+                )
             self.command = (0.0, 0.0)
+        elif self.coasting:
+            self.coasting = False
+            self.get_logger().info("commands are back: following them again")
         self._advance(*self.command)
 
     def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response):
+        response.trial = self.observation.trial
         problem = validate_reset(request)
+        if not problem and self.idle:
+            problem = f"max_trials={self.max_trials} trials are done; the simulator is idle"
+        if not problem:
+            try:
+                self._start_next_trial(
+                    track=request.track or None,
+                    speed=request.speed if request.speed > 0 else None,
+                    seed=request.seed if request.seed >= 0 else None,
+                    dynamics=request.dynamics or None,
+                )
+            except (ValueError, OSError) as exc:  # e.g. a malformed track file
+                problem = str(exc)
         if problem:
+            self.get_logger().warning(f"/sim/reset refused: {problem}")
             response.success, response.message = False, problem
-            response.trial = self.observation.trial
             return response
-        if not self.awaiting_ack_of_terminal:
-            summary = self.sim.end_trial("reset")
-            if summary is not None:
-                self.pub_result.publish(ros_convert.trial_result_msg(summary, self.sim_time))
-        self._start_next_trial(
-            track=request.track or None,
-            speed=request.speed if request.speed > 0 else None,
-            seed=request.seed if request.seed >= 0 else None,
-            dynamics=request.dynamics or None,
-        )
+        cfg = self.sim.config
         response.success = True
         response.trial = self.observation.trial
         response.message = (
-            f"trial {self.observation.trial} on '{self.sim.config.track}' at "
-            f"{self.sim.config.speed:.1f} m/s, {self.sim.config.dynamics} dynamics"
+            f"trial {self.observation.trial} on '{cfg.track}' at {cfg.speed:.1f} m/s, "
+            f"{cfg.dynamics} dynamics"
         )
         return response
 
 
 def validate_reset(request) -> str:
-    """Why a reset request is refused, or '' when it is valid."""
-    if request.track:
-        try:
-            resolve_track(request.track)
-        except (ValueError, OSError) as exc:
-            return f"{exc} (built-in tracks: {', '.join(TRACK_NAMES)})"
+    """Why a reset request is refused, or '' when it is valid (names are checked here; a
+    track file is loaded, and checked, by the reset itself)."""
+    track = request.track
+    if track and not track.endswith((".yaml", ".yml")) and track not in TRACK_NAMES:
+        return f"unknown track {track!r}; valid: {', '.join(TRACK_NAMES)} or a track .yaml path"
     if request.dynamics and request.dynamics not in DYNAMICS_NAMES:
         return f"unknown dynamics {request.dynamics!r}; valid: {', '.join(DYNAMICS_NAMES)}"
     if not math.isfinite(request.speed) or request.speed < 0:
@@ -267,29 +349,61 @@ def validate_reset(request) -> str:
     return ""
 
 
-def main(argv: list[str] | None = None) -> int:
+def spin_main(prog: str, description: str, make_node: Callable[[], Node], argv=None) -> int:
+    """The `main` of a node executable: ROS arguments, spin until Ctrl-C, and a clear
+    message with exit status 2 (not a traceback) for a bad parameter or ROS argument."""
     argv = sys.argv if argv is None else argv
-    parser = argparse.ArgumentParser(
-        prog="highway_sim_node",
-        description="Highway simulator node. Parameters: --ros-args --params-file "
-        "config/highway_sim.yaml -p name:=value (see docs/simulator.md).",
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument(
+        "--executor",
+        choices=("events", "single"),
+        default="events",
+        help="rclpy executor: 'events' (EventsExecutor, ~4x less overhead per message) or "
+        "'single' (SingleThreadedExecutor)",
     )
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    try:
+        args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+        # Our own handlers: a signal only sets a flag, so no callback is interrupted halfway
+        # (EventsExecutor would log a KeyboardInterrupt raised in a callback as FATAL).
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as exc:  # RCLError: e.g. a params file that does not parse
+        print(f"{prog}: bad ROS arguments: {exc}", file=sys.stderr)
+        return 2
+    stop: list[int] = []
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda number, _frame: stop.append(number))
     node = None
     try:
-        node = HighwaySimNode()
-        rclpy.spin(node)
+        node = make_node()
+        if args.executor == "events":
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop:  # not spin(): EventsExecutor.spin ignores signals
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # bad parameter: say which, exit non-zero
-        print(f"highway_sim_node: {exc}", file=sys.stderr)
+    except (ValueError, OSError, ParameterException) as exc:  # a bad parameter: say which
+        print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    return spin_main(
+        "highway_sim_node",
+        "Highway simulator node. Parameters: --ros-args --params-file "
+        "config/highway_sim.yaml -p name:=value (see docs/simulator.md, 'The node').",
+        HighwaySimNode,
+        argv,
+    )
 
 
 if __name__ == "__main__":

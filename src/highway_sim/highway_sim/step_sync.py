@@ -3,7 +3,9 @@
 highway_sim publishes three topics per step; DDS keeps order within a topic, not across
 them. A controller acts once it holds all parts of a step, keyed by (trial, step). The first
 state of a trial has no reward. Parts of older steps are dropped once a newer step completes,
-and the buffer is bounded, so a lost sample never grows memory.
+and the buffer is bounded, so a lost sample never grows memory. A *state* older than the step
+completed last cannot be a late sample (the simulator only re-sends its current state): it
+means the simulator restarted, so the synchronizer starts over instead of ignoring it forever.
 
 Plain Python (no ROS): the nodes feed it messages; tests feed it anything with .trial/.step.
 """
@@ -39,7 +41,9 @@ class StepSynchronizer:
             raise ValueError(f"unknown part {kind!r}")
         key = (int(msg.trial), int(msg.step))
         if self.last_completed is not None and key <= self.last_completed:
-            return None  # a re-sent or late part of a step already handled
+            if kind != "state" or key == self.last_completed:
+                return None  # a re-sent or late part of a step already handled
+            self.reset()  # a state from before the last one: the simulator restarted
         parts = self._pending.setdefault(key, StepParts())
         setattr(parts, kind, msg)
         while len(self._pending) > self.max_pending:
