@@ -47,9 +47,9 @@ class ControllerConfig:
     acceleration_range: float = 2.0  # [m/s^2] half-range of a learned acceleration
     speed_gain: float = 0.5  # [1/s] P gain of the speed controller
     min_acceleration: float = -8.0  # [m/s^2] limit of the published acceleration
-    max_acceleration: float = 3.0  # [m/s^2]
+    max_acceleration: float = 3.0  # [m/s^2] limit of the published acceleration
     wheelbase: float = 2.8  # [m] W, for the feed-forward asin(W kappa)
-    seed: int = 0
+    seed: int = 0  # seeds the learner's random numbers (exploration, table choice)
     learner: LearnerConfig = field(default_factory=LearnerConfig)
 
     def __post_init__(self) -> None:
@@ -68,6 +68,13 @@ class ControllerConfig:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r}: must be a finite number > 0")
+        for name, low in (("feedforward_preview", -1), ("seed", 0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise ValueError(f"{name}={v!r}: must be an integer >= {low}")
+        g = self.speed_gain
+        if isinstance(g, bool) or not isinstance(g, int | float) or not math.isfinite(g) or g < 0:
+            raise ValueError(f"speed_gain={g!r}: must be a finite number >= 0")
         if not self.min_acceleration <= 0.0 <= self.max_acceleration:
             raise ValueError("need min_acceleration <= 0 <= max_acceleration")
         FeatureMap(self.features)  # validates the names
@@ -99,6 +106,11 @@ class ControllerCore:
                 f"the configuration needs {len(self.features)}/{len(lo)}"
             )
         self.learner = learner
+        # previews the features and the feed-forward read: an observation with fewer is refused
+        previews = [int(n.rsplit("_", 1)[1]) for n in config.features if n.startswith("preview_")]
+        if config.steering_reference == "feedforward":
+            previews.append(config.feedforward_preview)
+        self.previews_needed = max(previews, default=-1) + 1
         self.last_state: np.ndarray | None = None
         self.last_action: np.ndarray | None = None
         self.last_command = (0.0, 0.0)
@@ -124,7 +136,13 @@ class ControllerCore:
     ) -> tuple[float, float]:
         """Command for `obs`. `reward` is r_{t-1} (ignored on a trial's first step); a
         terminal state (off road: terminal; time limit: terminal and truncated) gives the
-        learner its last update and answers with the safe command."""
+        learner its last update and answers with the safe command. Bad input raises
+        ValueError before the learner is touched."""
+        if len(obs.preview_curvature) < self.previews_needed:
+            raise ValueError(
+                f"the configuration reads {self.previews_needed} curvature previews, the "
+                f"observation has {len(obs.preview_curvature)} (simulator preview_distance)"
+            )
         state = self.features(obs)
         if not np.all(np.isfinite(state)):
             raise ValueError(f"non-finite state features {dict(zip(self.features.names, state))}")

@@ -4,10 +4,16 @@ Subscribes /vehicle/state, /lane/geometry, /sim/reward; pairs them per (trial, s
 runs ControllerCore.step (the learning step of Figure 1, or the greedy policy in evaluate
 mode); publishes /vehicle/command, /ibrl/transition (for the planner) and /ibrl/stats.
 
-Safety: a non-finite or inconsistent message is rejected before it reaches the learner; with
-no state for `state_timeout` s the node publishes the safe command (straight, coast) with a
-warning; every published command is finite and within the configured limits. The learner is
-checkpointed every `checkpoint_period` trials and on shutdown (atomic writes).
+Safety: a non-finite or inconsistent message is rejected before it reaches the learner; when
+no step completes for `state_timeout` s (no state, or a state whose lane geometry or reward
+never comes) the node publishes the safe command (straight, coast) with a warning, stamped
+with the newest state's (trial, step); every published command is finite and within the
+configured limits. A bad parameter (or an unknown one, e.g. a typo in a parameter file) stops
+the node at start with a message naming it (exit status 2). The learner is checkpointed every
+`checkpoint_period` trials and on shutdown (SIGINT / SIGTERM; atomic writes).
+
+Latency: the wall time from a state's reception (the middleware's stamp) to the publication
+of its command is kept in a ring buffer (`latencies`, seconds) for bench/bench_stack.py.
 """
 
 from __future__ import annotations
@@ -16,11 +22,13 @@ import argparse
 import math
 import sys
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from highway_sim import ros_convert
@@ -28,7 +36,7 @@ from highway_sim.ros_params import declare_dataclass, read_dataclass
 from highway_sim.sim_node import STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_controller.controller import ControllerConfig, ControllerCore
-from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig
 from ibrl_msgs.msg import (
     LaneGeometry,
     LearnerStats,
@@ -42,10 +50,24 @@ NODE_PARAMETERS = {
     "checkpoint_path": ("", "file the learner is saved to ('' = no checkpoints)"),
     "checkpoint_period": (50, "[trials] save the learner every N trials (0 = only at exit)"),
     "load_checkpoint": ("", "start from this checkpoint file ('' = a fresh learner)"),
-    "state_timeout": (1.0, "[s] without a state for this long, publish the safe command"),
+    "state_timeout": (1.0, "[s] no complete step (state, lane, reward) this long: safe command"),
     "stats_period": (10, "[steps] publish /ibrl/stats every this many steps"),
     "publish_transitions": (True, "publish /ibrl/transition for the planner"),
 }
+LATENCY_WINDOW = 10_000  # [steps] latencies kept (ring buffer)
+# Declared by rclpy itself (or by a launch system), so never "unknown" here.
+_ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def check_node_params(p: dict) -> None:
+    """ValueError naming the first bad node parameter."""
+    for name, low in (("checkpoint_period", 0), ("stats_period", 1)):
+        v = p[name]
+        if isinstance(v, bool) or not isinstance(v, int) or v < low:
+            raise ValueError(f"parameter {name!r} must be an integer >= {low}, got {v!r}")
+    t = p["state_timeout"]
+    if isinstance(t, bool) or not isinstance(t, int | float) or not (math.isfinite(t) and t > 0):
+        raise ValueError(f"parameter 'state_timeout' must be a finite number > 0 [s], got {t!r}")
 
 
 class IBRLControllerNode(Node):
@@ -55,12 +77,22 @@ class IBRLControllerNode(Node):
             self.declare_parameter(name, default, ros_convert.descriptor(doc))
         declare_dataclass(self, ControllerConfig, exclude=("learner",))
         declare_dataclass(self, LearnerConfig, prefix="learner.")
+        self._refuse_unknown_parameters()
         config = read_dataclass(self, ControllerConfig, exclude=("learner",))
-        config["learner"] = LearnerConfig.from_dict(read_dataclass(self, LearnerConfig, "learner."))
-        self.config = ControllerConfig.from_dict(config)
-        path = self.param("load_checkpoint")
+        try:
+            learner_params = read_dataclass(self, LearnerConfig, "learner.")
+            learner_config = LearnerConfig.from_dict(learner_params)
+        except ValueError as exc:  # "gamma=2.0: ..." -> the parameter's name, learner.gamma
+            raise ValueError(f"parameter learner.{exc}") from None
+        self.config = ControllerConfig.from_dict({**config, "learner": learner_config})
+        self.node_params = {name: self.param(name) for name in NODE_PARAMETERS}
+        check_node_params(self.node_params)  # read once: no parameter lookups per step
+        path = self.node_params["load_checkpoint"]
         if learner is None and path:
-            learner = IBRLLearner.load(path)
+            try:
+                learner = IBRLLearner.load(path)
+            except (OSError, CheckpointError) as exc:
+                raise ValueError(f"parameter 'load_checkpoint' ({path}): {exc}") from None
             self.get_logger().info(f"loaded learner from {path}: {learner.q.count} instances")
         self.core = ControllerCore(self.config, learner)
 
@@ -69,7 +101,11 @@ class IBRLControllerNode(Node):
         self.current_trial: int | None = None
         self.trials_seen = 0
         self.rejected = 0
-        self.last_input_wall = time.monotonic()
+        self.safe_commands = 0  # published by the watchdog
+        self.last_step_wall = time.monotonic()  # when the last step completed (watchdog)
+        self.newest_state: tuple[int, int, object] | None = None  # trial, step, stamp
+        self._state_received: tuple[tuple[int, int], int] | None = None  # key, ns (latency)
+        self.latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)  # [s] state -> command
         self.step_time = 0.0
         self.pub_command = self.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
         self.pub_transition = self.create_publisher(Transition, "/ibrl/transition", STATE_QOS)
@@ -77,7 +113,7 @@ class IBRLControllerNode(Node):
         self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
         self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
         self.create_subscription(Reward, "/sim/reward", self._on_reward, STATE_QOS)
-        self.create_timer(0.1, self._watchdog)
+        self.create_timer(min(0.1, self.node_params["state_timeout"] / 2), self._watchdog)
         self._prev_state: np.ndarray | None = None
         self._prev_action: np.ndarray | None = None
         self.get_logger().info(
@@ -85,21 +121,36 @@ class IBRLControllerNode(Node):
             f"steering_reference {self.config.steering_reference}, throttle {self.config.throttle}"
         )
 
+    def _refuse_unknown_parameters(self) -> None:
+        """rclpy silently ignores overrides of undeclared names: a typo in a parameter file
+        (learner.gama) would run with the default. Refuse them, by name."""
+        overrides = getattr(self, "_parameter_overrides", {})  # rclpy: this node's overrides
+        unknown = sorted(n for n in overrides
+                         if not self.has_parameter(n) and n not in _ROS_OWN_PARAMETERS)  # fmt: skip
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {', '.join(unknown)} (see docs/parameters.md)")
+
     def param(self, name: str):
         return self.get_parameter(name).value
 
     # ---- input -----------------------------------------------------------------------
-    def _on_state(self, msg: VehicleState) -> None:
+    def _on_state(self, msg: VehicleState, info: dict | None = None) -> None:
         if self.sync.is_repeat(msg) and self.last_command is not None:
             self.pub_command.publish(self.last_command)  # lockstep re-send: answer again
             return
-        self._take("state", msg, _state_problem(msg))
+        # even a rejected state is the one a watchdog's safe command answers
+        self.newest_state = (msg.trial, msg.step, msg.header.stamp)
+        problem = _state_problem(msg)
+        if not problem:
+            received = (info or {}).get("received_timestamp") or time.time_ns()
+            self._state_received = ((msg.trial, msg.step), received)
+        self._take("state", msg, problem)
 
     def _on_lane(self, msg: LaneGeometry) -> None:
         self._take("lane", msg, _lane_problem(msg))
 
     def _on_reward(self, msg: Reward) -> None:
-        self._take("reward", msg, "" if math.isfinite(msg.reward) else f"reward={msg.reward}")
+        self._take("reward", msg, _reward_problem(msg))
 
     def _take(self, kind: str, msg, problem: str) -> None:
         if problem:
@@ -109,7 +160,6 @@ class IBRLControllerNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
-        self.last_input_wall = time.monotonic()
         parts = self.sync.add(kind, msg)
         if parts is not None:
             self._control(parts)
@@ -127,19 +177,22 @@ class IBRLControllerNode(Node):
         t0 = time.perf_counter()
         try:
             steering, acceleration = self.core.step(obs, reward, terminal, truncated)
-        except ValueError as exc:  # inconsistent input the checks above did not catch
+        except ValueError as exc:  # inconsistent input the message checks cannot see
             self.rejected += 1
             self.get_logger().warning(f"step rejected: {exc}", throttle_duration_sec=5.0)
-            steering, acceleration = self.core.safe_command()
+            self._publish_command(parts.state, *self.core.safe_command())
+            self._prev_state = self._prev_action = None  # no transition across the gap
+            return
         self.step_time = time.perf_counter() - t0
         self._publish_command(parts.state, steering, acceleration)
+        self.last_step_wall = time.monotonic()
         self._publish_transition(parts, reward, terminal and not truncated)
         if terminal:
             self.trials_seen += 1
-            period = int(self.param("checkpoint_period"))
+            period = self.node_params["checkpoint_period"]
             if period and self.trials_seen % period == 0:
                 self.save_checkpoint()
-        if self.core.learner.t % max(1, int(self.param("stats_period"))) == 0 or terminal:
+        if terminal or self.core.learner.t % self.node_params["stats_period"] == 0:
             self._publish_stats(parts.state)
 
     def _publish_command(self, state: VehicleState, steering: float, acceleration: float):
@@ -148,10 +201,13 @@ class IBRLControllerNode(Node):
         cmd.steering_angle, cmd.acceleration = steering, acceleration
         self.last_command = cmd
         self.pub_command.publish(cmd)
+        received = self._state_received
+        if received is not None and received[0] == (state.trial, state.step):
+            self.latencies.append((time.time_ns() - received[1]) * 1e-9)
 
     def _publish_transition(self, parts, reward: float, terminal: bool) -> None:
         state, action = self.core.last_state, self.core.last_action
-        if self.param("publish_transitions") and self._prev_state is not None:
+        if self.node_params["publish_transitions"] and self._prev_state is not None:
             msg = Transition(trial=parts.state.trial, reward=reward, terminal=terminal)
             msg.header = parts.state.header
             msg.state = self._prev_state.tolist()
@@ -176,20 +232,34 @@ class IBRLControllerNode(Node):
         self.pub_stats.publish(msg)
 
     def _watchdog(self) -> None:
-        timeout = float(self.param("state_timeout"))
-        if time.monotonic() - self.last_input_wall > timeout and self.last_command is not None:
-            self.get_logger().warning(
-                f"no state for {timeout:.1f} s: publishing the safe command",
-                throttle_duration_sec=5.0,
-            )
-            cmd = VehicleCommand(trial=self.last_command.trial, step=self.last_command.step)
-            cmd.header.stamp = self.last_command.header.stamp
-            cmd.steering_angle, cmd.acceleration = self.core.safe_command()
-            self.pub_command.publish(cmd)
+        """No step completed for state_timeout: the safe command, stamped with the newest
+        state's (trial, step). A lockstep simulator ignores it for a step already answered
+        (it re-sends that state itself); a realtime one coasts."""
+        timeout = self.node_params["state_timeout"]
+        if self.newest_state is None or time.monotonic() - self.last_step_wall <= timeout:
+            return
+        self.get_logger().warning(
+            f"no complete input (state, lane geometry, reward) for {timeout:.2f} s: "
+            "publishing the safe command",
+            throttle_duration_sec=5.0,
+        )
+        trial, step, stamp = self.newest_state
+        cmd = VehicleCommand(trial=trial, step=step)
+        cmd.header.stamp = stamp
+        cmd.steering_angle, cmd.acceleration = self.core.safe_command()
+        self.safe_commands += 1
+        self.pub_command.publish(cmd)
+
+    def latency_percentiles(self, percentiles=(50.0, 99.0)) -> dict[float, float]:
+        """[s] percentiles of the state -> command latencies in the ring buffer."""
+        if not self.latencies:
+            return {p: math.nan for p in percentiles}
+        values = np.percentile(np.fromiter(self.latencies, float), percentiles)
+        return dict(zip(percentiles, values.tolist(), strict=True))
 
     # ---- checkpoints -----------------------------------------------------------------
     def save_checkpoint(self) -> None:
-        path = self.param("checkpoint_path")
+        path = self.node_params["checkpoint_path"]
         if path and self.core.learning:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
             self.core.learner.save(path)
@@ -210,12 +280,27 @@ def _state_problem(msg: VehicleState) -> str:
 
 
 def _lane_problem(msg: LaneGeometry) -> str:
-    fields = ("lateral_offset", "heading_error", "curvature", "target_speed", "lane_width")
+    fields = ("lateral_offset", "heading_error", "curvature", "target_speed", "lane_width",
+              "road_half_width", "arc_length", "track_length")  # fmt: skip
     bad = [f for f in fields if not math.isfinite(getattr(msg, f))]
-    if bad or not all(math.isfinite(v) for v in msg.preview_curvature):
-        return f"non-finite {', '.join(bad) or 'preview_curvature'}"
+    bad += [f for f in ("preview_curvature", "preview_distance")
+            if not all(math.isfinite(v) for v in getattr(msg, f))]  # fmt: skip
+    if bad:
+        return f"non-finite {', '.join(bad)}"
     if len(msg.preview_curvature) != len(msg.preview_distance):
         return "preview_curvature and preview_distance differ in length"
+    if msg.target_speed < 0 or msg.lane_width <= 0:
+        return f"target_speed {msg.target_speed} < 0 or lane_width {msg.lane_width} <= 0"
+    return ""
+
+
+def _reward_problem(msg: Reward) -> str:
+    if not math.isfinite(msg.reward):
+        return f"reward={msg.reward}"
+    if msg.truncated and not msg.terminal:
+        return "truncated without terminal"
+    if msg.step == 0:
+        return "a reward for a trial's first state (it has none)"
     return ""
 
 
@@ -226,20 +311,40 @@ def main(argv: list[str] | None = None) -> int:
         description="IBRL lane-following controller node. Parameters: --ros-args --params-file "
         "config/ibrl_controller.yaml -p name:=value (see docs/parameters.md).",
     )
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
+    parser.add_argument(
+        "--executor", choices=("events", "single"), default="events",
+        help="rclpy executor: 'events' (EventsExecutor: far less overhead per message, see "
+        "docs/performance.md) or 'single' (SingleThreadedExecutor)",
+    )  # fmt: skip
+    try:
+        args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+        rclpy.init(args=argv)  # SIGINT and SIGTERM shut the context down
+    except RuntimeError as exc:  # RCLError: e.g. a parameter file that does not parse
+        print(f"ibrl_controller_node: bad ROS arguments: {exc}", file=sys.stderr)
+        return 2
     node = None
     try:
         node = IBRLControllerNode()
-        rclpy.spin(node)
+        if args.executor == "events":
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok():  # not executor.spin(): EventsExecutor.spin ignores Ctrl-C (Kilted)
+            executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except ValueError as exc:  # a bad parameter names itself
+    except RuntimeError:  # RCLError: a publish raced the signal's context shutdown
+        if rclpy.ok():
+            raise
+    except (ValueError, ParameterException) as exc:  # a bad parameter names itself
         print(f"ibrl_controller_node: {exc}", file=sys.stderr)
         return 2
     finally:
         if node is not None:
-            node.save_checkpoint()
+            node.save_checkpoint()  # the final checkpoint (atomic: never a torn file)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

@@ -10,10 +10,16 @@ that only sees the curvature under the car reacts late (calibration failure mode
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+# [m] look-ahead of `lookahead_offset`: the ratio k_e / k_y of the tuned hand-coded PD gains
+# (config/handcoded.yaml: 1.167 / 0.1657 = 7.04 m), so one feature orders states the way a PD
+# law does and the kernel can be narrow along it and wide across it.
+LOOKAHEAD_DISTANCE = 7.0
 
 
 @dataclass(frozen=True)
@@ -23,6 +29,15 @@ class Feature:
     nominal_range: tuple[float, float]  # typical values, for the initial input scaling
     doc: str
     fn: Callable
+
+
+def _lookahead(obs) -> float:
+    """xi = y + d sin(e): where the car would be d metres ahead on its current heading."""
+    return obs.lateral_offset + LOOKAHEAD_DISTANCE * math.sin(obs.heading_error)
+
+
+def _signed_sqrt(v: float) -> float:
+    return math.copysign(math.sqrt(abs(v)), v)
 
 
 def _preview(i: int) -> Callable:
@@ -52,6 +67,14 @@ FEATURES: dict[str, Feature] = {
         Feature("yaw_rate", "rad/s", (-0.5, 0.5), "yaw rate", lambda o: o.yaw_rate),
         Feature("lateral_velocity", "m/s", (-1.0, 1.0), "body-frame lateral velocity",
                 lambda o: o.lateral_velocity),
+        Feature("lookahead_offset", "m", (-0.5, 0.5),
+                f"lateral offset {LOOKAHEAD_DISTANCE:g} m ahead along the current heading, "
+                "y + d sin(e) (a look-ahead point)",
+                _lookahead),
+        Feature("lookahead_offset_sqrt", "m^0.5", (-0.5, 0.5),
+                "sign(xi) sqrt(|xi|) of lookahead_offset xi: the same kernel width is a fine "
+                "resolution near the lane centre (0.6 cm at 0) and a coarse one far off it",
+                lambda o: _signed_sqrt(_lookahead(o))),
         Feature("steering_angle", "rad", (-0.1, 0.1), "actual road-wheel angle (actuator lag)",
                 lambda o: o.steering_angle),
     ]

@@ -2,7 +2,10 @@
 
     recorder_node (optional)  -> bags/<name>/        started first, so it sees every topic
     highway_sim_node          lockstep, the trial schedule, max_trials = N
-    ibrl_controller_node      the learner (+ the planner composed in the same process)
+    ibrl_controller_node      the learner (+ the planner composed in the same process),
+                              started last: in lockstep nothing moves until it answers, so
+                              the monitor has matched the simulator's /sim/trial_result first
+                              (a short first trial's result is never missed)
 
 The executables are found as `ros2 run` finds them (ament index prefix, lib/<pkg>/<exe>).
 This process runs a monitor node that follows /sim/trial_result and /ibrl/stats for the
@@ -21,6 +24,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ibrl_controller.ros_isolation import isolate
+
+
+def _die_with_parent() -> None:
+    """In the child, before exec: get SIGTERM when the parent dies (Linux prctl), so a
+    killed `ibrl run` never leaves nodes behind."""
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def ros2_run_argv(pkg: str, exe: str) -> list[str]:
@@ -90,26 +102,35 @@ class Stack:
     def _start(self, name: str, argv: list[str]) -> None:
         log = self.log_dir / f"{name}.log"
         fh = open(log, "w")  # noqa: SIM115 - closed with the process
-        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=dict(os.environ))
+        proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=dict(os.environ),
+                                preexec_fn=_die_with_parent)  # fmt: skip
         self.processes.append(StackProcess(name, proc, log))
 
-    def start(self, wait_recorder: Callable[[], bool] | None = None) -> None:
+    def start(
+        self,
+        wait_recorder: Callable[[], bool] | None = None,
+        wait_sim: Callable[[], bool] | None = None,
+    ) -> None:
+        """Start recorder, simulator, controller; `wait_recorder` / `wait_sim` are called
+        after the first two are started (e.g. to wait until the monitor sees them)."""
         s = self.spec
         if s.record:
             self._start("recorder", ros2_run_argv("ibrl_controller", "recorder_node") + ros_args(
                 None, {"output_dir": s.bag_dir, "bag_name": s.bag_name}))  # fmt: skip
             if wait_recorder:
                 wait_recorder()
-        controller = {"seed": s.seed, "checkpoint_path": s.checkpoint,
-                      "load_checkpoint": s.load_checkpoint, **s.controller_params}  # fmt: skip
-        self._start("controller", ros2_run_argv("ibrl_controller", "ibrl_controller_node")
-                    + ros_args(s.controller_config, controller))  # fmt: skip
         sim = {"mode": s.mode, "max_trials": s.trials, "schedule_tracks": s.tracks,
                "schedule_speeds": [float(v) for v in s.speeds], "schedule_order": s.order,
                "track": s.tracks[0], "speed": float(s.speeds[0]), "dynamics": s.dynamics,
                "max_trial_time": float(s.trial_time), "seed": s.seed}  # fmt: skip
         self._start("sim", ros2_run_argv("highway_sim", "highway_sim_node")
                     + ros_args(s.sim_config, sim))  # fmt: skip
+        if wait_sim:
+            wait_sim()
+        controller = {"seed": s.seed, "checkpoint_path": s.checkpoint,
+                      "load_checkpoint": s.load_checkpoint, **s.controller_params}  # fmt: skip
+        self._start("controller", ros2_run_argv("ibrl_controller", "ibrl_controller_node")
+                    + ros_args(s.controller_config, controller))  # fmt: skip
 
     def dead(self) -> list[StackProcess]:
         return [p for p in self.processes if p.proc.poll() is not None]
@@ -150,6 +171,19 @@ class StackMonitor:
 
     def topic_types(self) -> dict[str, list[str]]:
         return dict(self.node.get_topic_names_and_types())
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float) -> bool:
+        """Spin until predicate() or timeout; its final value."""
+        deadline = time.monotonic() + timeout
+        while not predicate() and time.monotonic() < deadline:
+            self.spin_once(0.05)
+        return bool(predicate())
+
+    def sees_node(self, name_part: str) -> bool:
+        return any(name_part in n for n in self.node.get_node_names())
+
+    def sees_publisher(self, topic: str) -> bool:
+        return self.node.count_publishers(topic) > 0
 
     def spin_once(self, timeout: float = 0.1) -> None:
         self.executor.spin_once(timeout_sec=timeout)

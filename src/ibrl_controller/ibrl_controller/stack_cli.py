@@ -240,13 +240,19 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         monitor = StackMonitor(on_trial, on_stats)
         ok = True
         try:
-            stack.start(wait_recorder=lambda: _wait_for_node(monitor, "recorder", 15.0))
+            stack.start(
+                wait_recorder=lambda: monitor.wait_for(lambda: monitor.sees_node("recorder"), 15),
+                wait_sim=lambda: monitor.wait_for(
+                    lambda: monitor.sees_publisher("/sim/trial_result"), 15),
+            )  # fmt: skip
             while len(rows) < args.trials:
                 monitor.spin_once(0.1)
                 dead = stack.dead()
                 if dead:
-                    console.print(f"[red]{dead[0].name} node exited "
-                                  f"(code {dead[0].proc.returncode}); log: {dead[0].log}")
+                    console.print(
+                        f"[red]{dead[0].name} node exited "
+                        f"(code {dead[0].proc.returncode}); log: {dead[0].log}"
+                    )
                     ok = False
                     break
                 if args.timeout and time.monotonic() - t_start > args.timeout:
@@ -263,17 +269,6 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         console.print(f"[red]nodes exited with errors: {bad} (logs in {run_dir})")
         ok = False
     return rows, ok
-
-
-def _wait_for_node(monitor, name_part: str, timeout: float) -> bool:
-    import time
-
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        monitor.spin_once(0.05)
-        if any(name_part in n for n in monitor.node.get_node_names()):
-            return True
-    return False
 
 
 # ---- demo ---------------------------------------------------------------------------------
@@ -317,7 +312,7 @@ def cmd_demo(args) -> int:
 
     rrd = run_dir / "demo.rrd"
     report = convert_bag(bag, rrd)
-    for note in report.notes:
+    for note in report.notes():
         console.print(f"  note: {note}")
     console.print(
         f"[bold]demo done[/]\n  run folder: {run_dir}\n  bag: {bag}\n  rerun: {rrd} "

@@ -1,0 +1,95 @@
+"""ControllerCore without ROS: commands always finite and within limits, bad input refused
+before the learner is touched, configuration errors name the field."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from highway_sim.simulator import SimConfig, Simulator
+from ibrl_controller.controller import (
+    ControllerConfig,
+    ControllerCore,
+    controller_config_from_params,
+    load_controller_config,
+)
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "config"
+
+
+@pytest.fixture(scope="module")
+def core():
+    return ControllerCore(ControllerConfig())
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(allow_nan=True, allow_infinity=True),
+       st.floats(allow_nan=True, allow_infinity=True))  # fmt: skip
+def test_clamp_gives_finite_commands_within_the_limits(core, steering, acceleration):
+    s, a = core.clamp(steering, acceleration)
+    cfg = core.cfg
+    assert math.isfinite(s) and math.isfinite(a)
+    assert abs(s) <= cfg.max_steering and cfg.min_acceleration <= a <= cfg.max_acceleration
+    if math.isfinite(steering) and math.isfinite(acceleration) and abs(steering) < 0.1:
+        assert s == steering  # inside the limits: untouched
+
+
+def _snapshot(learner):
+    return learner.q.count, learner.t, str(learner.rng.bit_generator.state)
+
+
+def test_bad_observations_are_refused_before_the_learner():
+    core = ControllerCore(ControllerConfig(seed=2))
+    sim = Simulator(SimConfig(seed=2))
+    obs = sim.reset()
+    core.begin_trial()
+    for _ in range(5):
+        obs = sim.step(*core.step(obs, -0.01)).observation
+    before = _snapshot(core.learner)
+    bad = [
+        dataclasses.replace(obs, lateral_offset=float("nan")),
+        dataclasses.replace(obs, preview_curvature=obs.preview_curvature[:2]),
+        dataclasses.replace(obs, heading_error=float("inf")),
+    ]
+    for o in bad:
+        with pytest.raises(ValueError):
+            core.step(o, -0.01)
+    with pytest.raises(ValueError, match="reward"):
+        core.step(obs, float("nan"))
+    assert _snapshot(core.learner) == before
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("mode", "drive"), ("steering_reference", "x"), ("throttle", "x"), ("max_steering", -1.0),
+     ("wheelbase", float("nan")), ("feedforward_preview", -2), ("seed", -1),
+     ("speed_gain", float("inf")), ("min_acceleration", 1.0), ("features", ("nope",))],
+)  # fmt: skip
+def test_config_errors_name_the_field(field, value):
+    with pytest.raises(ValueError, match=field.split("_")[0] if field != "features" else "nope"):
+        ControllerConfig(**{field: value})
+
+
+def test_params_and_file_give_the_same_config():
+    from_file = load_controller_config(CONFIG_DIR / "ibrl_controller.yaml")
+    assert from_file == ControllerConfig()  # the file holds the documented defaults
+    assert controller_config_from_params({"learner.gamma": 0.9, "state_timeout": 2.0,
+                                          "seed": 4}).learner.gamma == 0.9  # fmt: skip
+    with pytest.raises(ValueError, match="bogus"):
+        controller_config_from_params({"bogus": 1})
+
+
+def test_learned_throttle_uses_a_second_action_dimension():
+    core = ControllerCore(ControllerConfig(throttle="learned"))
+    lo, hi = core.action_box()
+    assert len(lo) == 2 and np.all(hi == -lo) and core.learner.action_dim == 2
+    obs = Simulator(SimConfig()).reset()
+    core.begin_trial()
+    s, a = core.step(obs)
+    assert abs(a) <= core.cfg.acceleration_range and math.isfinite(s)
