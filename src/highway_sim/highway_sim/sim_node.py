@@ -349,11 +349,22 @@ def validate_reset(request) -> str:
     return ""
 
 
-def spin_main(prog: str, description: str, make_node: Callable[[], Node], argv=None) -> int:
+def spin_main(
+    prog: str,
+    description: str,
+    make_node: Callable[..., Node | list[Node]],
+    argv=None,
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
+    on_exit: Callable[[list[Node]], None] | None = None,
+) -> int:
     """The `main` of a node executable: ROS arguments, spin until Ctrl-C, and a clear
-    message with exit status 2 (not a traceback) for a bad parameter or ROS argument."""
+    message with exit status 2 (not a traceback) for a bad parameter or ROS argument.
+    `make_node(args)` (or `make_node()` without add_arguments) may return several nodes,
+    composed in one executor; `on_exit(nodes)` runs before they are destroyed."""
     argv = sys.argv if argv is None else argv
     parser = argparse.ArgumentParser(prog=prog, description=description)
+    if add_arguments is not None:
+        add_arguments(parser)
     parser.add_argument(
         "--executor",
         choices=("events", "single"),
@@ -372,16 +383,18 @@ def spin_main(prog: str, description: str, make_node: Callable[[], Node], argv=N
     stop: list[int] = []
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda number, _frame: stop.append(number))
-    node = None
+    nodes: list[Node] = []
     try:
-        node = make_node()
+        made = make_node(args) if add_arguments is not None else make_node()
+        nodes = made if isinstance(made, list) else [made]
         if args.executor == "events":
             from rclpy.experimental import EventsExecutor
 
             executor = EventsExecutor()
         else:
             executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         while rclpy.ok() and not stop:  # not spin(): EventsExecutor.spin ignores signals
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -390,7 +403,9 @@ def spin_main(prog: str, description: str, make_node: Callable[[], Node], argv=N
         print(f"{prog}: {exc}", file=sys.stderr)
         return 2
     finally:
-        if node is not None:
+        if on_exit is not None and nodes:
+            on_exit(nodes)
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

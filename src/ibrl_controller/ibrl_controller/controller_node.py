@@ -18,7 +18,6 @@ of its command is kept in a ring buffer (`latencies`, seconds) for bench/bench_s
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -26,9 +25,6 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from highway_sim import ros_convert
@@ -53,6 +49,8 @@ NODE_PARAMETERS = {
     "state_timeout": (1.0, "[s] no complete step (state, lane, reward) this long: safe command"),
     "stats_period": (10, "[steps] publish /ibrl/stats every this many steps"),
     "publish_transitions": (True, "publish /ibrl/transition for the planner"),
+    "wait_for_nodes": ([""], "answer no state until these nodes subscribe to /vehicle/command "
+                       "(e.g. ['recorder'], so a bag misses no command; [''] = none)"),
 }
 LATENCY_WINDOW = 10_000  # [steps] latencies kept (ring buffer)
 # Declared by rclpy itself (or by a launch system), so never "unknown" here.
@@ -87,6 +85,7 @@ class IBRLControllerNode(Node):
         self.config = ControllerConfig.from_dict({**config, "learner": learner_config})
         self.node_params = {name: self.param(name) for name in NODE_PARAMETERS}
         check_node_params(self.node_params)  # read once: no parameter lookups per step
+        self._waiting_for = [n for n in self.node_params["wait_for_nodes"] if n]
         path = self.node_params["load_checkpoint"]
         if learner is None and path:
             try:
@@ -160,9 +159,21 @@ class IBRLControllerNode(Node):
                 throttle_duration_sec=5.0,
             )
             return
+        if not self._peers_ready():
+            return  # lockstep re-sends the state until we answer
         parts = self.sync.add(kind, msg)
         if parts is not None:
             self._control(parts)
+
+    def _peers_ready(self) -> bool:
+        """The nodes of `wait_for_nodes` subscribe to our commands (checked until true)."""
+        if self._waiting_for:
+            infos = self.get_subscriptions_info_by_topic("/vehicle/command")
+            names = {i.node_name for i in infos}
+            self._waiting_for = [n for n in self._waiting_for if n not in names]
+            if not self._waiting_for:
+                self.get_logger().info("every node in wait_for_nodes subscribes: answering")
+        return not self._waiting_for
 
     # ---- the control step ------------------------------------------------------------
     def _control(self, parts) -> None:
@@ -304,50 +315,40 @@ def _reward_problem(msg: Reward) -> str:
     return ""
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    parser = argparse.ArgumentParser(
-        prog="ibrl_controller_node",
-        description="IBRL lane-following controller node. Parameters: --ros-args --params-file "
-        "config/ibrl_controller.yaml -p name:=value (see docs/parameters.md).",
-    )
-    parser.add_argument(
-        "--executor", choices=("events", "single"), default="events",
-        help="rclpy executor: 'events' (EventsExecutor: far less overhead per message, see "
-        "docs/performance.md) or 'single' (SingleThreadedExecutor)",
-    )  # fmt: skip
-    try:
-        args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-        rclpy.init(args=argv)  # SIGINT and SIGTERM shut the context down
-    except RuntimeError as exc:  # RCLError: e.g. a parameter file that does not parse
-        print(f"ibrl_controller_node: bad ROS arguments: {exc}", file=sys.stderr)
-        return 2
-    node = None
-    try:
-        node = IBRLControllerNode()
-        if args.executor == "events":
-            from rclpy.experimental import EventsExecutor
+def make_nodes(args) -> list:
+    """The controller node, and with --planner the planner node on the same learner."""
+    controller = IBRLControllerNode()
+    if not args.planner:
+        return [controller]
+    from ibrl_controller.planner_node import make_planner_node
 
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok():  # not executor.spin(): EventsExecutor.spin ignores Ctrl-C (Kilted)
-            executor.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:  # RCLError: a publish raced the signal's context shutdown
-        if rclpy.ok():
-            raise
-    except (ValueError, ParameterException) as exc:  # a bad parameter names itself
-        print(f"ibrl_controller_node: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.save_checkpoint()  # the final checkpoint (atomic: never a torn file)
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # One executor, one thread: planning slices run between control steps, never during a
+    # learner update, so the instance memory needs no lock (docs/planning.md).
+    action_names = ["steering"] + (
+        ["acceleration"] if controller.config.throttle == "learned" else []
+    )
+    return [controller, make_planner_node(controller.core.learner, action_names=action_names)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    from highway_sim.sim_node import spin_main
+
+    def add_arguments(parser) -> None:
+        parser.add_argument(
+            "--planner", action="store_true",
+            help="compose planner_node in this process, sharing the learner (its parameters: "
+            "the planner_node section of a params file, e.g. config/planner.yaml)",
+        )  # fmt: skip
+
+    return spin_main(
+        "ibrl_controller_node",
+        "IBRL lane-following controller node. Parameters: --ros-args --params-file "
+        "config/ibrl_controller.yaml -p name:=value (see docs/parameters.md).",
+        make_nodes,
+        argv,
+        add_arguments=add_arguments,
+        on_exit=lambda nodes: nodes[0].save_checkpoint(),  # the final checkpoint (atomic)
+    )
 
 
 if __name__ == "__main__":

@@ -44,10 +44,13 @@ def ros2_run_argv(pkg: str, exe: str) -> list[str]:
     return [str(path)]
 
 
-def ros_args(params_file: str | Path | None, params: dict) -> list[str]:
+def ros_args(params_files, params: dict) -> list[str]:
+    """--ros-args with parameter files (a path, a list of paths or None) and -p overrides."""
     argv = ["--ros-args"]
-    if params_file:
-        argv += ["--params-file", str(params_file)]
+    files = params_files if isinstance(params_files, list | tuple) else [params_files]
+    for path in files:
+        if path:
+            argv += ["--params-file", str(path)]
     for name, value in params.items():
         argv += ["-p", f"{name}:={_ros_value(value)}"]
     return argv
@@ -81,6 +84,8 @@ class StackSpec:
     checkpoint: str = ""  # where the controller saves its learner
     load_checkpoint: str = ""
     mode: str = "lockstep"
+    planner: str = ""  # a planning strategy composes planner_node with the controller
+    planner_config: str = ""  # its parameter file (config/planner.yaml)
 
 
 @dataclass
@@ -129,8 +134,24 @@ class Stack:
             wait_sim()
         controller = {"seed": s.seed, "checkpoint_path": s.checkpoint,
                       "load_checkpoint": s.load_checkpoint, **s.controller_params}  # fmt: skip
+        if s.record:
+            controller["wait_for_nodes"] = ["recorder"]
+        files, flags = [s.controller_config], []
+        if s.planner:
+            files.append(self._planner_params())
+            flags = ["--planner"]
         self._start("controller", ros2_run_argv("ibrl_controller", "ibrl_controller_node")
-                    + ros_args(s.controller_config, controller))  # fmt: skip
+                    + flags + ros_args(files, controller))  # fmt: skip
+
+    def _planner_params(self) -> Path:
+        """config/planner.yaml with the chosen strategy, in the run folder."""
+        import yaml
+
+        data = yaml.safe_load(Path(self.spec.planner_config).read_text())
+        data["planner_node"]["ros__parameters"]["strategy"] = self.spec.planner
+        path = self.log_dir / "planner_params.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        return path
 
     def dead(self) -> list[StackProcess]:
         return [p for p in self.processes if p.proc.poll() is not None]

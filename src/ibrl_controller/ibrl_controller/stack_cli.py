@@ -15,6 +15,7 @@ from rich.table import Table
 REPO = Path(__file__).resolve().parents[3]
 DEFAULT_CONTROLLER_CONFIG = REPO / "config" / "ibrl_controller.yaml"
 DEFAULT_SIM_CONFIG = REPO / "config" / "highway_sim.yaml"
+DEFAULT_PLANNER_CONFIG = REPO / "config" / "planner.yaml"
 console = Console(stderr=True)
 
 
@@ -65,6 +66,10 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--runs-dir", default="runs", help="run folders are made here")
     p.add_argument("--name", default="", help="run folder suffix (default: the verb)")
+    p.add_argument("--planner", default="", metavar="STRATEGY",
+                   choices=["", "none", "dyna", "forward", "backward", "prioritized_sweeping"],
+                   help="plan with this strategy in the controller's spare time (Section 2)")
+    p.add_argument("--planner-config", default=str(DEFAULT_PLANNER_CONFIG))
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a controller parameter, e.g. -p learner.gamma=0.95")  # fmt: skip
 
@@ -121,10 +126,17 @@ def cmd_train(args) -> int:
         max_trial_time=args.trial_time, seed=args.seed,
     )  # fmt: skip
     learner = IBRLLearner.load(args.load) if args.load else None
-    core = ControllerCore(config, learner)
+    core = agent = ControllerCore(config, learner)
+    planner_config = None
+    if args.planner and args.planner != "none":
+        from ibrl_controller.planning import PlannerConfig
+        from ibrl_controller.planning.controller import PlanningController
+
+        planner_config = PlannerConfig.from_yaml(args.planner_config, {"strategy": args.planner})
+        agent = PlanningController.build(core, planner_config)
     run_dir = run_folder.make_run_dir(args.runs_dir, args.name or "train")
     run_folder.write_config(run_dir, controller=config, simulator=sim_config,
-                            schedule=schedule, mode="headless")  # fmt: skip
+                            schedule=schedule, planner=planner_config, mode="headless")  # fmt: skip
     rows = []
     with _progress() as progress:
         task = progress.add_task("train", total=args.trials, info="")
@@ -137,7 +149,7 @@ def cmd_train(args) -> int:
                 f"reward {s.total_reward:9.4f}  instances {rec.instances:6d}  "
                 f"{rec.steps_per_second:6.0f} steps/s"))  # fmt: skip
 
-        train(Simulator(sim_config), core, schedule, args.trials, on_trial=on_trial)
+        train(Simulator(sim_config), agent, schedule, args.trials, on_trial=on_trial)
     core.learner.save(run_dir / "learner.npz")
     finish_run(run_dir, rows, sim_config, args.tracks, args.speeds)
     return 0
@@ -211,6 +223,8 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         controller_config=args.config, controller_params=overrides, sim_config=args.sim_config,
         record=args.record, bag_dir=args.bags_dir, bag_name=bag_name,
         checkpoint=str(run_dir / "learner.npz"), load_checkpoint=args.load,
+        planner="" if getattr(args, "planner", "") in ("", "none") else args.planner,
+        planner_config=getattr(args, "planner_config", str(DEFAULT_PLANNER_CONFIG)),
     )  # fmt: skip
     stack = Stack(spec, run_dir)
     rows: list[dict] = []
@@ -242,8 +256,9 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         try:
             stack.start(
                 wait_recorder=lambda: monitor.wait_for(lambda: monitor.sees_node("recorder"), 15),
-                wait_sim=lambda: monitor.wait_for(
-                    lambda: monitor.sees_publisher("/sim/trial_result"), 15),
+                wait_sim=lambda: monitor.wait_for(lambda: monitor.sees_publisher(
+                    "/sim/trial_result") and (not args.record or _recorder_subscribes(
+                        monitor, "/vehicle/state")), 15),
             )  # fmt: skip
             while len(rows) < args.trials:
                 monitor.spin_once(0.1)
@@ -269,6 +284,12 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         console.print(f"[red]nodes exited with errors: {bad} (logs in {run_dir})")
         ok = False
     return rows, ok
+
+
+def _recorder_subscribes(monitor, topic: str) -> bool:
+    """The recorder has subscribed to `topic` (so the simulator's first states are kept)."""
+    return any(i.node_name == "recorder"
+               for i in monitor.node.get_subscriptions_info_by_topic(topic))  # fmt: skip
 
 
 # ---- demo ---------------------------------------------------------------------------------

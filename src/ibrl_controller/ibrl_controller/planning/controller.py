@@ -23,6 +23,15 @@ class PlanningController:
         self.core, self.planner = core, planner
         self._prev: tuple[np.ndarray, np.ndarray] | None = None
 
+    @classmethod
+    def build(cls, core, config) -> PlanningController:
+        """A planner (PlannerConfig `config`) on the core's learner, its DBN over the core's
+        features with their nominal ranges as scale, as planner_node builds it."""
+        lo, hi = core.features.nominal_ranges()
+        planner = Planner.build(core.learner, config, state_names=core.features.names,
+                                state_scale=(hi - lo) / 2)  # fmt: skip
+        return cls(core, planner)
+
     @property
     def learner(self):
         return self.core.learner

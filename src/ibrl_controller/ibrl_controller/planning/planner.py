@@ -85,6 +85,24 @@ class PlannerConfig:
         self.budget()  # validates the budget fields
 
     @classmethod
+    def from_yaml(cls, path, overrides: dict | None = None) -> PlannerConfig:
+        """The planner_node section of a ROS parameter file (config/planner.yaml); the
+        node-only keys (features, stats_period, load_checkpoint) are left out."""
+        import dataclasses
+
+        import yaml
+
+        with open(path, encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+        try:
+            params = dict(data["planner_node"]["ros__parameters"])
+        except (KeyError, TypeError):
+            raise ValueError(f"{path}: expected 'planner_node: ros__parameters: ...'") from None
+        known = {f.name for f in dataclasses.fields(cls)}
+        params = {k: v for k, v in params.items() if k in known}
+        return cls.from_dict({**params, **(overrides or {})})
+
+    @classmethod
     def from_dict(cls, data: dict) -> PlannerConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(data) - known)
