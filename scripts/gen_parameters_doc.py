@@ -5,7 +5,7 @@
 
 Read from the code, so the document stays true (test/test_controller_params_doc.py checks):
   highway_sim_node      SimConfig fields (their metadata) + sim_node.NODE_PARAMETERS
-  ibrl_controller_node  ControllerConfig fields + controller_node.NODE_PARAMETERS +
+  ibrl_controller_node  ControllerConfig fields + controller.NODE_PARAMETERS +
                         learner.* = LearnerConfig fields (the comment on each field's line)
   recorder_node         config/recorder.yaml (its comments)
   planner_node          config/planner.yaml (its comments), when present
@@ -110,7 +110,7 @@ def render() -> str:
     from highway_sim.config import SimConfig
     from highway_sim.sim_node import NODE_PARAMETERS as SIM_NODE
     from ibrl_controller.controller import ControllerConfig
-    from ibrl_controller.controller_node import NODE_PARAMETERS as CONTROLLER_NODE
+    from ibrl_controller.controller import NODE_PARAMETERS as CONTROLLER_NODE
     from ibrl_controller.learner import LearnerConfig
 
     parts = [
@@ -141,7 +141,7 @@ def render() -> str:
         "",
         table(dataclass_rows(ControllerConfig, exclude=("learner",))),
         "",
-        "The node's own (`ibrl_controller.controller_node.NODE_PARAMETERS`):",
+        "The node's own (`ibrl_controller.controller.NODE_PARAMETERS`):",
         "",
         table(node_rows(CONTROLLER_NODE)),
         "",

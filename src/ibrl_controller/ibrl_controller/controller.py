@@ -194,14 +194,23 @@ class ControllerCore:
 
 
 NODE_NAME = "ibrl_controller_node"
-NODE_ONLY_KEYS = (
-    "checkpoint_path",
-    "checkpoint_period",
-    "load_checkpoint",
-    "state_timeout",
-    "stats_period",
-    "publish_transitions",
-)
+# The node's own parameters (not the controller's): name -> (default, description).
+NODE_PARAMETERS = {
+    "checkpoint_path": ("", "file the learner is saved to ('' = no checkpoints)"),
+    "checkpoint_period": (50, "[trials] save the learner every N trials (0 = only at exit)"),
+    "load_checkpoint": ("", "start from this checkpoint file ('' = a fresh learner)"),
+    "state_timeout": (1.0, "[s] no complete step (state, lane, reward) this long: safe command"),
+    "stats_period": (10, "[steps] publish /ibrl/stats every this many steps"),
+    "publish_transitions": (True, "publish /ibrl/transition for the planner"),
+    "rerun_q_path": ("", "save Rerun views of the learned Q to this .rrd ('' = off)"),
+    "rerun_q_period": (10, "[trials] update the Q views every N trials"),
+    "wait_for_nodes": (
+        [""],
+        "answer no state until these nodes subscribe to /vehicle/command "
+        "(e.g. ['recorder'], so a bag misses no command; [''] = none)",
+    ),
+}
+NODE_ONLY_KEYS = tuple(NODE_PARAMETERS)
 
 
 def controller_config_from_params(params: dict[str, Any]) -> ControllerConfig:

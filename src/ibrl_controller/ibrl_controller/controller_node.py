@@ -31,7 +31,7 @@ from highway_sim import ros_convert
 from highway_sim.ros_params import declare_dataclass, read_dataclass
 from highway_sim.sim_node import STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
-from ibrl_controller.controller import ControllerConfig, ControllerCore
+from ibrl_controller.controller import NODE_PARAMETERS, ControllerConfig, ControllerCore
 from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig
 from ibrl_msgs.msg import (
     LaneGeometry,
@@ -42,16 +42,6 @@ from ibrl_msgs.msg import (
     VehicleState,
 )
 
-NODE_PARAMETERS = {
-    "checkpoint_path": ("", "file the learner is saved to ('' = no checkpoints)"),
-    "checkpoint_period": (50, "[trials] save the learner every N trials (0 = only at exit)"),
-    "load_checkpoint": ("", "start from this checkpoint file ('' = a fresh learner)"),
-    "state_timeout": (1.0, "[s] no complete step (state, lane, reward) this long: safe command"),
-    "stats_period": (10, "[steps] publish /ibrl/stats every this many steps"),
-    "publish_transitions": (True, "publish /ibrl/transition for the planner"),
-    "wait_for_nodes": ([""], "answer no state until these nodes subscribe to /vehicle/command "
-                       "(e.g. ['recorder'], so a bag misses no command; [''] = none)"),
-}
 LATENCY_WINDOW = 10_000  # [steps] latencies kept (ring buffer)
 # Declared by rclpy itself (or by a launch system), so never "unknown" here.
 _ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -94,6 +84,12 @@ class IBRLControllerNode(Node):
                 raise ValueError(f"parameter 'load_checkpoint' ({path}): {exc}") from None
             self.get_logger().info(f"loaded learner from {path}: {learner.q.count} instances")
         self.core = ControllerCore(self.config, learner)
+        self.q_views = None
+        if self.node_params["rerun_q_path"]:
+            from ibrl_controller.viz.q_views import QViews
+
+            self.q_views = QViews(self.core, self.node_params["rerun_q_path"],
+                                  int(self.node_params["rerun_q_period"]))  # fmt: skip
 
         self.sync = StepSynchronizer()
         self.last_command: VehicleCommand | None = None
@@ -203,6 +199,8 @@ class IBRLControllerNode(Node):
             period = self.node_params["checkpoint_period"]
             if period and self.trials_seen % period == 0:
                 self.save_checkpoint()
+            if self.q_views is not None and self.trials_seen % self.q_views.period == 0:
+                self.q_views.log(parts.state)
         if terminal or self.core.learner.t % self.node_params["stats_period"] == 0:
             self._publish_stats(parts.state)
 
@@ -269,6 +267,11 @@ class IBRLControllerNode(Node):
         return dict(zip(percentiles, values.tolist(), strict=True))
 
     # ---- checkpoints -----------------------------------------------------------------
+    def close_views(self) -> None:
+        if self.q_views is not None:
+            self.q_views.close()
+            self.q_views = None
+
     def save_checkpoint(self) -> None:
         path = self.node_params["checkpoint_path"]
         if path and self.core.learning:
@@ -330,6 +333,11 @@ def make_nodes(args) -> list:
     return [controller, make_planner_node(controller.core.learner, action_names=action_names)]
 
 
+def _on_exit(nodes) -> None:
+    nodes[0].save_checkpoint()  # the final checkpoint (atomic: never a torn file)
+    nodes[0].close_views()
+
+
 def main(argv: list[str] | None = None) -> int:
     from highway_sim.sim_node import spin_main
 
@@ -347,7 +355,7 @@ def main(argv: list[str] | None = None) -> int:
         make_nodes,
         argv,
         add_arguments=add_arguments,
-        on_exit=lambda nodes: nodes[0].save_checkpoint(),  # the final checkpoint (atomic)
+        on_exit=_on_exit,
     )
 
 

@@ -80,6 +80,9 @@ def _add_stack_args(p: argparse.ArgumentParser) -> None:
                    help="do not start the recorder")  # fmt: skip
     p.add_argument("--bags-dir", default=str(REPO / "bags"))
     p.add_argument("--load", default="", help="start the controller from this checkpoint")
+    p.add_argument("--rerun", default="", choices=["", "save", "serve", "spawn"],
+                   help="live Rerun view: save to <run>/live.rrd, serve the web viewer on "
+                   "127.0.0.1, or spawn the native viewer")  # fmt: skip
     p.add_argument("--timeout", type=float, default=0.0,
                    help="[s] stop after this wall time (0 = none)")  # fmt: skip
 
@@ -252,6 +255,9 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
             stats["instances"], stats["step_time"] = msg.instance_count, msg.step_time
 
         monitor = StackMonitor(on_trial, on_stats)
+        viz = _live_viz(getattr(args, "rerun", ""), run_dir, monitor)
+        if viz is not None:
+            spec.controller_params.setdefault("rerun_q_path", str(run_dir / "q_function.rrd"))
         ok = True
         try:
             stack.start(
@@ -277,13 +283,31 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
             console.print("[yellow]interrupted: stopping the stack")
             ok = False
         finally:
-            monitor.close()
+            if viz is not None:  # let the viewer's subscriptions take what is in flight
+                monitor.wait_for(lambda: False, 1.0)
             codes = stack.stop()
+            if viz is not None:
+                viz.close()
+                console.print(f"  live Rerun recording: {viz.path}" if viz.path else "")
+            monitor.close()
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
     if bad:
         console.print(f"[red]nodes exited with errors: {bad} (logs in {run_dir})")
         ok = False
     return rows, ok
+
+
+def _live_viz(mode: str, run_dir: Path, monitor):
+    """A LiveViz fed from the monitor's subscriptions, or None."""
+    if not mode:
+        return None
+    from ibrl_controller.viz.live import LiveViz
+    from ibrl_controller.viz.ros_feed import LiveFeed
+
+    viz = LiveViz(mode, run_dir / "live.rrd" if mode == "save" else None,
+                  recording_name=run_dir.name)  # fmt: skip
+    LiveFeed(monitor.node, viz)
+    return viz
 
 
 def _recorder_subscribes(monitor, topic: str) -> bool:
