@@ -109,8 +109,8 @@ def table(rows: list[tuple]) -> str:
 def render() -> str:
     from highway_sim.config import SimConfig
     from highway_sim.sim_node import NODE_PARAMETERS as SIM_NODE
-    from ibrl_controller.controller import ControllerConfig
     from ibrl_controller.controller import NODE_PARAMETERS as CONTROLLER_NODE
+    from ibrl_controller.controller import ControllerConfig
     from ibrl_controller.learner import LearnerConfig
 
     parts = [
