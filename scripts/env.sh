@@ -5,7 +5,11 @@ _ibrl_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")/.." && pwd)"
 export VIRTUAL_ENV="$_ibrl_root/.venv"
 case ":$PATH:" in *":$VIRTUAL_ENV/bin:"*) ;; *) export PATH="$VIRTUAL_ENV/bin:$PATH" ;; esac
 if [ -f "$VIRTUAL_ENV/local_setup.sh" ]; then
+  # colcon's script reads unset variables: tolerate them even when the caller runs `set -u`
+  case $- in *u*) _ibrl_nounset=1; set +u ;; *) _ibrl_nounset= ;; esac
   COLCON_CURRENT_PREFIX="$VIRTUAL_ENV" . "$VIRTUAL_ENV/local_setup.sh"
+  [ -n "$_ibrl_nounset" ] && set -u
+  unset _ibrl_nounset
 fi
 # `ibrl` (the project's CLI) on PATH; ros2-run-style executables stay in lib/<pkg>/.
 case ":$PATH:" in *":$VIRTUAL_ENV/lib/ibrl_controller:"*) ;; *) export PATH="$VIRTUAL_ENV/lib/ibrl_controller:$PATH" ;; esac
