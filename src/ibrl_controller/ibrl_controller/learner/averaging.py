@@ -141,9 +141,9 @@ class SizeBound:
     def lowest(self) -> int:
         """Slot with the lowest (fresh) score; dirty tops are re-scored first (bounded)."""
         mem = self.q.memory
-        for _ in range(4):  # rounds of re-scoring stale tops
+        for _ in range(4):  # rounds of re-scoring stale tops, batched (one vectorised call)
             stale = []
-            while self.heap and len(stale) < self.score_batch:
+            while self.heap and len(stale) < 4 * self.score_batch:
                 _, ver, s = self.heap[0]
                 if not mem.alive[s] or ver != mem.score_version[s]:
                     heapq.heappop(self.heap)  # obsolete entry
@@ -188,7 +188,7 @@ class SizeBound:
         visits = mem.visits[pair].sum(keepdims=True)
         last = int(mem.last_used[pair].max())
         q.remove_instances(pair)
-        slot = q.add_instances(x_new, q_new, visits=visits, stamp=last, enforce=False)
+        slot = q._store(x_new, q_new, visits, last, enforce=False)  # finite by construction
         self.merges += 1
         return int(slot[0])
 

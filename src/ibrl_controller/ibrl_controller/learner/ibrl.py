@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .config import LearnerConfig
+from .policy import Candidates
 from .qfunction import QFunction, check_array, check_scalar
 from .schedules import Schedule
 
@@ -36,6 +37,7 @@ class _Previous:
     ids: np.ndarray
     d2: np.ndarray
     structure_version: int
+    cand: Candidates | None = None  # the beam's candidates at s (exact refresh, policy.py)
 
 
 @dataclass
@@ -143,7 +145,7 @@ class IBRLLearner:
         if truncated:
             self._end_episode()
             return None
-        self._prev = _Previous(x, table, ids[0], d2[0], version)
+        self._prev = _Previous(x, table, ids[0], d2[0], version, cand)
         self._prev_action = action
         return action
 
@@ -178,7 +180,10 @@ class IBRLLearner:
         q, cfg, prev = self.q, self.cfg, self._prev
         ids, d2 = prev.ids, prev.d2
         if prev.structure_version != q.structure_version:  # instances changed: ask again
-            ids, d2 = q.index.query(q.to_z(prev.x[None]), cfg.k_neighbours, cfg.tau_k)
+            if prev.cand is not None:  # the kept candidates + instances born since
+                ids, d2 = q.search.refresh(prev.cand, prev.x)
+            else:
+                ids, d2 = q.index.query(q.to_z(prev.x[None]), cfg.k_neighbours, cfg.tau_k)
             ids, d2 = ids[0], d2[0]
         err, _ = q.td_update_at(prev.x, ids, d2, target, self.alpha, prev.table, learn_metric=True)
         if cfg.trace_lambda > 0.0 and len(self._trace_ids):
@@ -191,7 +196,8 @@ class IBRLLearner:
         # example could not be predicted within store_error_threshold (Section 1.3)
         far = not np.isfinite(d2[0]) or d2[0] > cfg.tau_d**2
         if far and (cfg.store_error_threshold == 0.0 or abs(err) > cfg.store_error_threshold):
-            q.add_instances(prev.x[None], np.array([target]), stamp=self.t)
+            # prev.x and target are finite (checked inputs): store without re-validating
+            q._store(prev.x[None], np.full((q.n_tables, 1), target), np.zeros(1), self.t, True)
             st.stored += 1
         else:  # background re-scoring on the lighter steps (bounds the worst step)
             q.size_bound.maintain()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 _FIELDS_2D = ("x", "z")
+_RECENT = 1024  # births remembered by slot (InstanceMemory.born_since)
 _FIELDS_1D = {
     "visits": np.float64,  # accumulated credit n_i = sum of w_i / sum_j w_j
     "birth": np.int64,  # insertion stamp (FIFO)
@@ -37,6 +38,10 @@ class InstanceMemory:
         self.free: list[int] = []
         self.count = 0
         self.next_birth = 0
+        # slot of each of the last _RECENT births (birth % _RECENT): "what was added since
+        # birth b" without a scan (the agent's cached neighbour sets, policy.py refresh)
+        self.recent = np.full(_RECENT, -1, np.int64)
+        self.recent_from = 0  # births before this are not in the ring (e.g. after a load)
 
     @property
     def capacity(self) -> int:
@@ -86,7 +91,9 @@ class InstanceMemory:
         self.x[slots], self.z[slots] = x, z
         self.q[:, slots] = q
         self.visits[slots] = visits
-        self.birth[slots] = np.arange(self.next_birth, self.next_birth + m)
+        births = np.arange(self.next_birth, self.next_birth + m)
+        self.birth[slots] = births
+        self.recent[births % _RECENT] = slots
         self.next_birth += m
         self.last_used[slots] = stamp
         self.alive[slots] = True
@@ -95,9 +102,21 @@ class InstanceMemory:
         self.count += m
         return slots
 
+    def born_since(self, cut: int) -> np.ndarray | None:
+        """Alive slots whose instance was born at or after birth stamp ``cut`` (None if the
+        ring no longer covers ``cut``)."""
+        if cut < self.recent_from or self.next_birth - cut > _RECENT:
+            return None
+        births = np.arange(cut, self.next_birth)
+        slots = self.recent[births % _RECENT]
+        return slots[self.alive[slots] & (self.birth[slots] == births)]
+
     def remove(self, slots: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)
-        if not np.all(self.alive[slots]) or len(np.unique(slots)) != len(slots):
+        repeated = len(slots) == 2 and slots[0] == slots[1]  # the merge's pair, without a sort
+        if len(slots) > 2:
+            repeated = len(np.unique(slots)) != len(slots)
+        if repeated or not np.all(self.alive[slots]):
             raise ValueError("remove: slot is not an alive instance (or repeated)")
         self.alive[slots] = False
         self.dirty[slots] = False
@@ -136,5 +155,6 @@ class InstanceMemory:
             getattr(self, name)[:h] = s[name]
         self.high, self.free = h, [int(v) for v in s["free"]]
         self.count, self.next_birth = int(s["count"]), int(s["next_birth"])
+        self.recent_from = self.next_birth
         if self.count != int(self.alive.sum()):
             raise ValueError("instance count does not match the alive flags")

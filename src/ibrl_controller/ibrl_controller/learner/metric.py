@@ -126,6 +126,23 @@ class Metric:
         self.pending += 0.5 * (step + step.T)
         self.steps_since_commit += 1
 
+    def td_step_terms(self, alpha: float, error: float, coef: np.ndarray, du: np.ndarray) -> None:
+        """td_step with dQ/dSigma = -sum_i coef_i du_i du_i^T (kernel.grad_sigma, coef_i =
+        p_i (Q_i - Q)); the diagonal mode forms only the diagonal."""
+        if self.mode == "off" or self.lr == 0.0:
+            return
+        if self.mode != "diagonal":
+            self.td_step(alpha, error, -np.einsum("k,ki,kj->ij", coef, du, du))
+            return
+        step = (self.lr * alpha * error) * -(coef @ (du * du))  # diagonal of the full step
+        norm = np.sqrt(step @ step)
+        pend = np.diagonal(self.pending)
+        cap = self.max_step * np.sqrt(pend @ pend)  # pending stays diagonal in this mode
+        if norm > cap:
+            step *= cap / norm
+        self.pending[np.diag_indices(self.dim)] += step
+        self.steps_since_commit += 1
+
     def maybe_commit(self, force: bool = False) -> bool:
         """Fold pending into committed when due and changed enough; True if L changed."""
         if self.mode == "off" and not force:

@@ -21,6 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .neighbours import _finish
+
 if TYPE_CHECKING:
     from .qfunction import QFunction
 
@@ -34,6 +36,8 @@ class Candidates:
     ids: np.ndarray  # candidate slots
     zc: np.ndarray  # their z
     complete: bool  # False if capped (then exact neighbours need an index query)
+    birth_cut: int = 0  # memory.next_birth when collected: instances born later are not in ids
+    epoch: int = 0  # q.z_epoch when collected (a re-index invalidates zs, zc)
 
 
 class BeamSearch:
@@ -70,7 +74,7 @@ class BeamSearch:
         if not complete:
             self.capped += 1
         self.last_candidates = len(ids)
-        return Candidates(zs, la, ids, zc, complete)
+        return Candidates(zs, la, ids, zc, complete, q.memory.next_birth, q.z_epoch)
 
     def neighbours_at(self, cand: Candidates, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours (ids (1, k), d2 (1, k)) of (s, action), from the candidates."""
@@ -78,9 +82,23 @@ class BeamSearch:
         z = cand.zs + cand.la @ self.to_unit(action)
         if not cand.complete:
             return q.index.query(z[None], cfg.k_neighbours, cfg.tau_k)
-        from .neighbours import _finish
-
         return _finish(z[None], cand.ids[None], q.memory.z, cfg.k_neighbours, cfg.tau_k)
+
+    def refresh(self, cand: Candidates, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Exact neighbours of x = (s, a) (s the candidates' state) after instances were
+        added / removed since ``cand`` was collected: the candidates still alive plus every
+        instance born since, no index query (an index query if the candidates were capped,
+        re-indexed since or too old)."""
+        q, cfg, mem = self.q, self.q.cfg, self.q.memory
+        new = mem.born_since(cand.birth_cut) if cand.epoch == q.z_epoch else None
+        if new is None or not cand.complete:
+            return q.index.query(q.to_z(x[None]), cfg.k_neighbours, cfg.tau_k)
+        ids = cand.ids
+        ids = ids[mem.alive[ids] & (mem.birth[ids] < cand.birth_cut)]
+        if len(new):
+            ids = np.concatenate([ids, new])
+        z = cand.zs + cand.la @ self.to_unit(x[q.state_dim :])
+        return _finish(z[None], ids[None], mem.z, cfg.k_neighbours, cfg.tau_k)
 
     # ---------------------------------------------------------------- search
     def argsup(

@@ -15,7 +15,7 @@ import numpy as np
 from .averaging import SizeBound
 from .config import LearnerConfig
 from .instances import InstanceMemory
-from .kernel import grad_sigma, regress
+from .kernel import regress
 from .metric import InputScaler, Metric
 from .neighbours import make_index
 from .schedules import per_instance_alpha
@@ -114,6 +114,7 @@ class QFunction:
         self.alpha = cfg.alpha_initial  # default step size for planner updates (agent sets it)
         self.value_version = 0  # bumped on every value change
         self.structure_version = 0  # bumped on every add/remove/re-index
+        self.z_epoch = 0  # bumped when every z changes (re-index): cached candidates expire
         self._listeners: list[Listener] = []
         self._backup_parity = 0
 
@@ -210,32 +211,35 @@ class QFunction:
         None updates every table toward the same target. Returns (E, Q(x) before)."""
         valid = ids >= 0
         slots = ids[valid]
-        tables = range(self.n_tables) if table is None else [int(table)]
+        cfg, mem = self.cfg, self.memory
+        tables = range(self.n_tables) if table is None else (int(table),)
+        w = np.exp(-d2[valid])  # Section 1.2 weights of the neighbours (kernel.regress)
+        total = w.sum() + cfg.prior_weight
+        p = w / total if total > 0.0 else w
+        a_i = per_instance_alpha(
+            alpha, mem.visits[slots], cfg.visit_exponent, cfg.alpha_instance_floor
+        )
         deltas = np.zeros((self.n_tables, len(slots)))
+        prior = (cfg.prior_weight / total) * cfg.prior_q if total > 0.0 else cfg.prior_q
         err0 = q0 = 0.0
-        p_used = None
+        v_used = None
         for n, t in enumerate(tables):
-            vals = self.values_of(ids, t)
-            q, p = regress(d2, vals, self.cfg.prior_q, self.cfg.prior_weight)
-            err = target - float(q)
+            vals = mem.q[t, slots]
+            q = float(p @ vals) + prior  # Q(x), kernel.regress
+            err = target - q
             if n == 0:
-                err0, q0, p_used, v_used = err, float(q), p, vals
-            a_i = per_instance_alpha(
-                alpha,
-                self.memory.visits[slots],
-                self.cfg.visit_exponent,
-                self.cfg.alpha_instance_floor,
-            )
-            deltas[t] = a_i * err * p[valid]
+                err0, q0, v_used = err, q, vals
+            deltas[t] = (a_i * err) * p
         if learn_metric and len(slots) and self.metric.mode != "off":
-            du = (x - self.memory.x[slots]) / self.scaler.scale
-            g = grad_sigma(p_used[valid], v_used[valid], q0, du)
-            self.metric.td_step(alpha, err0, g)
-        self.last_weights = (ids, p_used)  # for the agent's eligibility trace
+            du = (x - mem.x[slots]) / self.scaler.scale
+            self.metric.td_step_terms(alpha, err0, p * (v_used - q0), du)
+        p_full = np.zeros(len(ids))
+        p_full[valid] = p
+        self.last_weights = (ids, p_full)  # for the agent's eligibility trace
         if len(slots):
-            self.memory.q[:, slots] += deltas
-            self.memory.visits[slots] += p_used[valid]
-            self.memory.last_used[slots] = self.stamp
+            mem.q[:, slots] += deltas
+            mem.visits[slots] += p
+            mem.last_used[slots] = self.stamp
             self.size_bound.mark_dirty(slots)
             self.value_version += 1
             self._notify("update", slots, deltas)
@@ -349,7 +353,13 @@ class QFunction:
                 f"cannot add {m} instances: at most {self.cfg.max_instances} kept "
                 f"(+1 transient); add fewer"
             )
-        slots = self.memory.add(x, self.to_z(x), qv, visits, self.stamp if stamp is None else stamp)
+        return self._store(x, qv, visits, self.stamp if stamp is None else stamp, enforce)
+
+    def _store(
+        self, x: np.ndarray, qv: np.ndarray, visits: np.ndarray, stamp: int, enforce: bool
+    ) -> np.ndarray:
+        """add_instances after validation (also the averaging merge's internal path)."""
+        slots = self.memory.add(x, self.to_z(x), qv, visits, stamp)
         self.index.add(slots)
         self.size_bound.on_added(slots)
         self.structure_version += 1
@@ -375,6 +385,7 @@ class QFunction:
         """Recompute z for every instance (after Sigma or the scale changed) and rebuild."""
         ids = self.memory.alive_ids()
         self.memory.z[ids] = self.to_z(self.memory.x[ids])
+        self.z_epoch += 1
         self.index.set_projection(self._projection())
         self.index.rebuild()
         self.size_bound.mark_dirty(ids)
