@@ -5,10 +5,13 @@ ibrl_controller_node:
   ros__parameters:
     # --- the controller (ibrl_controller.controller.ControllerConfig) ---
     mode: "learn"                  # learn | evaluate (greedy, no learning)
-    features: ["lateral_offset", "heading_error", "curvature", "preview_curvature_2"]
+    # features / steering_range / learner.bandwidth: chosen by the experiments in docs/results.md
+    # ("Figure 4"): one look-ahead feature sign(xi) sqrt|xi|, xi = y + 7 m sin(e), learns to stay
+    # on the road within ~5 trials and gets closest to the hand-coded cost.
+    features: ["lookahead_offset_sqrt"]
     steering_reference: "feedforward"   # none (learn the wheel angle) | feedforward (learn a correction around asin(W kappa))
     feedforward_preview: -1        # curvature the feed-forward uses: -1 under the car, i = preview i
-    steering_range: 0.03           # [rad] half-range of the learned steering action
+    steering_range: 0.05           # [rad] half-range of the learned steering action
     max_steering: 0.15             # [rad] limit of published steering commands
     throttle: "speed_controller"   # speed_controller | learned
     acceleration_range: 2.0        # [m/s^2] half-range of a learned acceleration
@@ -26,3 +29,4 @@ ibrl_controller_node:
     publish_transitions: true      # /ibrl/transition for the planner
     # --- the learner (ibrl_controller.learner.LearnerConfig; defaults in config/ibrl_learner.yaml) ---
     learner.gamma: 0.99
+    learner.bandwidth: 0.1         # narrower kernel than the learner default 0.15 (resolution near the centre)

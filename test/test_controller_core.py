@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from highway_sim.simulator import SimConfig, Simulator
 from ibrl_controller.controller import (
+    LANE_FEATURES,
     ControllerConfig,
     ControllerCore,
     controller_config_from_params,
@@ -45,7 +46,8 @@ def _snapshot(learner):
 
 
 def test_bad_observations_are_refused_before_the_learner():
-    core = ControllerCore(ControllerConfig(seed=2))
+    # the full lane state, so that a short curvature preview is a missing input too
+    core = ControllerCore(ControllerConfig(seed=2, features=LANE_FEATURES))
     sim = Simulator(SimConfig(seed=2))
     obs = sim.reset()
     core.begin_trial()

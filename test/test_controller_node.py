@@ -16,7 +16,7 @@ from highway_sim import ros_convert
 from highway_sim.schedule import TrialSchedule
 from highway_sim.sim_node import STATE_QOS, HighwaySimNode
 from highway_sim.simulator import SimConfig, Simulator
-from ibrl_controller.controller import ControllerConfig, ControllerCore
+from ibrl_controller.controller import LANE_FEATURES, ControllerConfig, ControllerCore
 from ibrl_controller.controller_node import IBRLControllerNode
 from ibrl_controller.learner import IBRLLearner
 from ibrl_controller.training import train
@@ -173,7 +173,9 @@ def _learner_snapshot(learner: IBRLLearner, probes: np.ndarray) -> tuple:
 
 
 def test_bad_and_inconsistent_messages_never_touch_the_learner(make_node, spin_until):
-    controller = make_node(IBRLControllerNode, parameter_overrides=_params(state_timeout=30.0))
+    # the full lane state, so that a short curvature preview is an inconsistent message too
+    controller = make_node(IBRLControllerNode, parameter_overrides=_params(
+        state_timeout=30.0, features=list(LANE_FEATURES)))  # fmt: skip
     feeder = Feeder(make_node, spin_until)
     feeder.wait_connected(controller)
     driven, obs, reward = feeder.drive(8)

@@ -116,9 +116,9 @@ def test_bad_structures_name_the_problem(structure, match):
 
 
 def test_lane_structure_matches_the_default_features():
-    from ibrl_controller.controller import DEFAULT_FEATURES
+    from ibrl_controller.controller import LANE_FEATURES
 
-    model = make_model(PlannerConfig(), DEFAULT_FEATURES, ("steering",))
+    model = make_model(PlannerConfig(), LANE_FEATURES, ("steering",))
     assert "steering" in model.parents["heading_error"]
     assert model.reward_uses_next
     with pytest.raises(ValueError, match="ridge"):

@@ -14,11 +14,15 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 
 def field_defaults(cls, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
+    """name -> default of each field; `cls` may be an instance, whose values are then the
+    defaults (e.g. the learner settings a controller config chooses)."""
     out = {}
     for f in dataclasses.fields(cls):
         if f.name in exclude:
             continue
-        if f.default is not dataclasses.MISSING:
+        if not isinstance(cls, type):
+            default = getattr(cls, f.name)
+        elif f.default is not dataclasses.MISSING:
             default = f.default
         elif f.default_factory is not dataclasses.MISSING:
             default = f.default_factory()
@@ -31,9 +35,12 @@ def field_defaults(cls, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
 
 
 def declare_dataclass(node, cls, prefix: str = "", exclude: tuple[str, ...] = ()) -> None:
+    owner = cls.__name__ if isinstance(cls, type) else type(cls).__name__
     for name, default in field_defaults(cls, exclude).items():
         node.declare_parameter(
-            prefix + name, default, ParameterDescriptor(description=f"{cls.__name__}.{name}")
+            prefix + name,
+            default,
+            ParameterDescriptor(description=f"{owner}.{name}"),
         )
 
 

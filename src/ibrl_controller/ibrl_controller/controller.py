@@ -25,12 +25,11 @@ import numpy as np
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 
-DEFAULT_FEATURES = (
-    "lateral_offset",
-    "heading_error",
-    "curvature",
-    "preview_curvature_2",
-)
+# The default state: one look-ahead feature, sign(xi) sqrt|xi| with xi = y + 7 m sin(e); chosen
+# by the experiments of docs/results.md (it learned fastest and got closest to hand-coded).
+DEFAULT_FEATURES = ("lookahead_offset_sqrt",)
+# The full lane state, which the planner's DBN structure (config/planner.yaml) is written for.
+LANE_FEATURES = ("lateral_offset", "heading_error", "curvature", "preview_curvature_2")
 
 
 @dataclass
@@ -41,7 +40,7 @@ class ControllerConfig:
     features: tuple[str, ...] = DEFAULT_FEATURES  # state vector s_t, see features.py
     steering_reference: str = "feedforward"  # none | feedforward
     feedforward_preview: int = -1  # curvature for the feed-forward: -1 under the car, i: preview i
-    steering_range: float = 0.03  # [rad] half-range of the learned steering action
+    steering_range: float = 0.05  # [rad] half-range of the learned steering action
     max_steering: float = 0.15  # [rad] limit of the published steering command
     throttle: str = "speed_controller"  # speed_controller | learned
     acceleration_range: float = 2.0  # [m/s^2] half-range of a learned acceleration
@@ -50,7 +49,8 @@ class ControllerConfig:
     max_acceleration: float = 3.0  # [m/s^2] limit of the published acceleration
     wheelbase: float = 2.8  # [m] W, for the feed-forward asin(W kappa)
     seed: int = 0  # seeds the learner's random numbers (exploration, table choice)
-    learner: LearnerConfig = field(default_factory=LearnerConfig)
+    # a narrower kernel than the learner's own default (0.15): resolution near the centre
+    learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(bandwidth=0.1))
 
     def __post_init__(self) -> None:
         self.features = tuple(self.features)

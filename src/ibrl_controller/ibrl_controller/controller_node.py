@@ -64,11 +64,12 @@ class IBRLControllerNode(Node):
         for name, (default, doc) in NODE_PARAMETERS.items():
             self.declare_parameter(name, default, ros_convert.descriptor(doc))
         declare_dataclass(self, ControllerConfig, exclude=("learner",))
-        declare_dataclass(self, LearnerConfig, prefix="learner.")
+        # the learner settings of the controller's defaults (they differ from LearnerConfig's)
+        declare_dataclass(self, ControllerConfig().learner, prefix="learner.")
         self._refuse_unknown_parameters()
         config = read_dataclass(self, ControllerConfig, exclude=("learner",))
         try:
-            learner_params = read_dataclass(self, LearnerConfig, "learner.")
+            learner_params = read_dataclass(self, ControllerConfig().learner, "learner.")
             learner_config = LearnerConfig.from_dict(learner_params)
         except ValueError as exc:  # "gamma=2.0: ..." -> the parameter's name, learner.gamma
             raise ValueError(f"parameter learner.{exc}") from None

@@ -35,14 +35,14 @@ from rclpy.node import Node
 from highway_sim import ros_convert
 from highway_sim.ros_params import declare_dataclass, read_dataclass
 from highway_sim.sim_node import STATE_QOS
-from ibrl_controller.controller import DEFAULT_FEATURES
+from ibrl_controller.controller import LANE_FEATURES
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner
 from ibrl_controller.planning import Planner, PlannerConfig, default_action_names, make_model
 from ibrl_msgs.msg import PlannerStats, Transition
 
 NODE_PARAMETERS = {
-    "features": (list(DEFAULT_FEATURES), "state feature names, in the controller's order"),
+    "features": (list(LANE_FEATURES), "state feature names, in the controller's order"),
     "stats_period": (10, "[transitions] publish /ibrl/planner/stats every N transitions"),
     "load_checkpoint": ("", "standalone only: plan on the learner in this checkpoint"),
 }

@@ -62,6 +62,9 @@ class PlannerConfig:
     model_change_tol: float = 1e-3  # sweeping: relative model change that raises priorities
     model_push_cap: int = 32  # sweeping: most instances queued per model change
     refresh_every: int = 20  # [observations] successor index rebuilt at most this often
+    index_shard: int = 4096  # [instances] successor-index shard (two budgeted pieces)
+    maintenance_batch: int = 2048  # [instances] sweeping model-change pass: one piece
+    maintenance_share: float = 0.5  # time mode: share of a slice deferred work may use first
     alpha_scale: float = 0.5  # planning step size = alpha_scale * alpha(t) ...
     alpha_max: float = 0.5  # ... at most this
     require_support: bool = True  # skip pairs whose predicted s' has no instance near it
@@ -76,12 +79,15 @@ class PlannerConfig:
         self.structure = tuple(self.structure)
         if self.strategy not in STRATEGIES:
             raise ValueError(f"strategy={self.strategy!r}: must be one of {list(STRATEGIES)}")
-        for name in ("horizon", "predecessors", "model_push_cap", "refresh_every"):
+        for name in ("horizon", "predecessors", "model_push_cap", "refresh_every",
+                     "index_shard", "maintenance_batch"):  # fmt: skip
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 1")
         for name in ("min_priority", "model_change_tol", "rollout_noise"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 0")
+        if not 0.0 <= self.maintenance_share <= 1.0:
+            raise ValueError(f"maintenance_share={self.maintenance_share!r}: must be in [0, 1]")
         self.budget()  # validates the budget fields
 
     @classmethod
@@ -129,6 +135,7 @@ class PlannerStats:
     skipped: int = 0  # simulated pairs without support (not backed up)
     slices: int = 0
     last_slice_time: float = 0.0  # [s]
+    maintenance_pieces: int = 0  # deferred-work pieces run (index shards, model batches)
 
 
 def default_action_names(action_dim: int) -> tuple[str, ...]:
@@ -140,11 +147,29 @@ def default_action_names(action_dim: int) -> tuple[str, ...]:
 
 
 def make_model(cfg: PlannerConfig, state_names, action_names, state_scale=None) -> DBNModel:
-    """The DBN of `cfg`; structure lines naming variables not in the state are dropped (a
-    different feature set falls back to full linear nodes)."""
-    names = set(state_names) | set(action_names) | {"reward"}
-    lines = [ln for ln in cfg.structure if ln.split("<-")[0].strip().rstrip("'") in names]
-    return DBNModel(state_names, action_names, lines, cfg.terminal, cfg.ridge, cfg.forgetting,
+    """The DBN of `cfg` for these variables. A different feature set than the configured
+    structure's: lines naming unknown variables are dropped (such nodes fall back to full
+    linear nodes; the reward then to a quadratic in every next-state variable, x' and
+    sq(x')), and a terminal predicate naming unknown variables is dropped (with a warning)."""
+    from .dbn import parse_structure, parse_terminal
+
+    lines = []
+    for ln in cfg.structure:
+        try:
+            parse_structure([ln], state_names, action_names)
+            lines.append(ln)
+        except ValueError as exc:
+            _log.warning("planner: structure line %r dropped (%s)", ln, exc)
+    if not any(ln.split("<-")[0].strip() == "reward" for ln in lines):
+        terms = [t for v in state_names for t in (f"{v}'", f"sq({v}')")]
+        lines.append("reward <- " + ", ".join(terms))
+    terminal = cfg.terminal
+    try:
+        parse_terminal(terminal, state_names)
+    except ValueError as exc:
+        _log.warning("planner: terminal predicate %r dropped (%s)", terminal, exc)
+        terminal = ""
+    return DBNModel(state_names, action_names, lines, terminal, cfg.ridge, cfg.forgetting,
                     cfg.error_rate, state_scale)  # fmt: skip
 
 
@@ -176,7 +201,7 @@ class Planner:
         self.rng = np.random.default_rng(cfg.seed)
         self.propagate = ValuePropagation(learner, model, cfg.alpha_scale, cfg.alpha_max,
                                           cfg.require_support)  # fmt: skip
-        self.successors = SuccessorIndex(self.q, model, cfg.refresh_every)
+        self.successors = SuccessorIndex(self.q, model, cfg.refresh_every, cfg.index_shard)
         self.strategy: Strategy = STRATEGIES[cfg.strategy](self)
         self.stats = PlannerStats(strategy=cfg.strategy)
         self.last_rejection = ""
@@ -188,14 +213,14 @@ class Planner:
               action_names=None, state_scale=None, clock=time.perf_counter) -> Planner:  # fmt: skip
         """A planner with a fresh DBN for the learner's dims (names default to the
         controller's features and the steering action)."""
-        from ibrl_controller.controller import DEFAULT_FEATURES
+        from ibrl_controller.controller import LANE_FEATURES
 
         cfg = config or PlannerConfig()
         q = learner.q
         if state_names is None:
             state_names = (
-                DEFAULT_FEATURES
-                if q.state_dim == len(DEFAULT_FEATURES)
+                LANE_FEATURES
+                if q.state_dim == len(LANE_FEATURES)
                 else [f"s{i}" for i in range(q.state_dim)]
             )
         action_names = action_names or default_action_names(q.action_dim)
@@ -253,16 +278,34 @@ class Planner:
         b.start()
         n = 0  # pairs simulated (the budget counts skipped pairs too: they cost a search)
         skipped0 = self.propagate.skipped
-        if b.cfg.mode == "time" or b.cfg.updates > 0:
+        if b.cfg.mode == "updates":
+            if b.cfg.updates > 0:
+                self.strategy.finish_maintenance()  # deterministic: all deferred work first
+                self.strategy.begin_slice()
+        else:  # deferred work in budgeted pieces, at most maintenance_share of the slice
+            self._maintain(self.cfg.maintenance_share * b.cfg.time)
             self.strategy.begin_slice()
+        dry = False
         while b.allows(n):
+            kind = self.strategy.search_kind()  # e.g. a forward rollout, one step at a time
+            if kind is not None:
+                if not b.affords(kind, extra=b.update_cost):  # and an update must follow
+                    break
+                t0 = b.clock()
+                self.strategy.search()
+                b.measure(kind, b.clock() - t0)
+                b.mark()  # the search is not part of the next update's measured cost
+                continue
             pick = self.strategy.next_pair()
             if pick is None:
+                dry = True
                 break
             x, slot = pick
             result = self.propagate(x)
             self.strategy.after_backup(x, slot, result)
             n += 1
+        if dry and b.cfg.mode == "time":
+            self._maintain(b.cfg.time)  # nothing left to back up: the rest of the slice
         elapsed = b.elapsed()
         done = n - (self.propagate.skipped - skipped0)
         st.updates += done
@@ -273,6 +316,21 @@ class Planner:
         st.slices += 1
         st.last_slice_time = elapsed
         return st
+
+    def _maintain(self, limit: float) -> None:
+        """Deferred work (successor-index shards, model-change batches), one piece at a time
+        while the budget affords it within `limit` seconds of the slice; the first piece of
+        a slice may use the whole budget, so deferred work always progresses."""
+        b, ran = self.budget, 0
+        while (piece := self.strategy.maintenance()) is not None:
+            kind, work = piece
+            if not b.affords(kind, limit if ran else b.cfg.time):
+                break
+            t0 = b.clock()
+            work()
+            b.measure(kind, b.clock() - t0)
+            ran += 1
+        self.stats.maintenance_pieces += ran
 
     def begin_trial(self) -> None:
         """A new trial: no current pair for forward / backward search."""

@@ -1,0 +1,439 @@
+"""Figure 4 of Forbes & Andre (Section 3): lane following with the simple dynamics, learned
+controllers against the hand-coded (feed-forward + PD) one, reward per trial against trials.
+
+Each seed trains a fresh controller from scratch on a schedule that cycles the evaluation
+tracks x speeds (tracks vary fastest), with the controller configuration of
+config/ibrl_controller.yaml (+ `-p name=value` overrides). The hand-coded controller drives the
+very same trials (same simulator seed, so the same start offsets), which gives a per-trial
+reference. After training, the greedy policy is evaluated on every track x speed (fixed seeds,
+both controllers on the same trials).
+
+Outputs (in --out-dir, default docs/img):
+  figure4_simple.png   reward per trial (as a cost, log axis) against trials: mean over seeds
+                       and a 95 % t-band, per learner, with the hand-coded curve; no smoothing
+  figure4_simple.md    table: final greedy reward per track/speed, ratio to hand-coded,
+                       trials to reach 1.5x and 3x the hand-coded cost
+  figure4_simple.json  every trial of every run (the raw data behind both)
+
+    .venv/bin/python bench/experiments/figure4.py                 # 3 seeds x 120 trials, 7-15 min
+    .venv/bin/python bench/experiments/figure4.py --smoke         # < 1 min
+    .venv/bin/python bench/experiments/figure4.py --seeds 2 --trials 60 -p steering_range=0.05
+
+Learners are built by a factory (LEARNERS: name -> (seed, args) -> Learner); a planning
+strategy plugs in as another entry (e.g. `--planner prioritized_sweeping` adding a factory
+that wraps the core in ibrl_controller.planning.PlanningController).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from multiprocessing import get_context
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parents[2]
+for _pkg in ("ibrl_controller", "highway_sim"):
+    if str(ROOT / "src" / _pkg) not in sys.path:
+        sys.path.insert(0, str(ROOT / "src" / _pkg))
+
+import numpy as np  # noqa: E402
+
+TRACKS = ("figure_eight", "oval", "winding")
+SPEEDS = (15.0, 25.0, 35.0)
+THRESHOLDS = (1.5, 3.0)
+EVAL_SEED = 1000
+
+
+# ---- learners: a factory per curve ---------------------------------------------------------
+@dataclass
+class Learner:
+    """What a curve needs: `agent` drives training trials (begin_trial/step, learning on);
+    `core` is the ControllerCore whose greedy policy is evaluated; `count` its instances."""
+
+    agent: object
+    core: object
+
+    def count(self) -> int:
+        return int(self.core.learner.q.count)
+
+
+def model_free(seed: int, args: argparse.Namespace) -> Learner:
+    """Model-free IBRL (Section 1): the controller core, from scratch."""
+    from ibrl_controller.controller import ControllerCore, load_controller_config
+
+    config = load_controller_config(args.config, parse_overrides(args.param))
+    config.seed = seed
+    config.mode = "learn"
+    core = ControllerCore(config)
+    return Learner(core, core)
+
+
+def parse_overrides(items: list[str]) -> dict:
+    """`-p NAME=VALUE` items (values parsed as YAML) as a dict."""
+    import yaml
+
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"-p expects NAME=VALUE, got {item!r}")
+        out[name.strip()] = yaml.safe_load(value)
+    return out
+
+
+LEARNERS: dict[str, Callable[[int, argparse.Namespace], Learner]] = {"model_free": model_free}
+LABELS = {"model_free": "model-free IBRL", "handcoded": "hand-coded (feed-forward + PD)"}
+
+
+# ---- one run -------------------------------------------------------------------------------
+def _sim(args, track: str, speed: float, seed: int):
+    from highway_sim.simulator import SimConfig, Simulator
+
+    cfg = SimConfig(track=track, speed=speed, dynamics="simple", max_trial_time=args.trial_time)
+    return Simulator(cfg, seed=seed)
+
+
+def _trial_rows(args, agent, seed: int, n: int, report=None, label="") -> list[dict]:
+    from highway_sim.schedule import TrialSchedule
+    from ibrl_controller.training import run_trial
+
+    schedule = TrialSchedule.of(args.tracks, args.speeds)
+    sim = _sim(args, args.tracks[0], args.speeds[0], seed)
+    rows = []
+    for i in range(n):
+        track, speed = schedule.trial(i)
+        s = run_trial(sim, agent, track, speed)
+        rows.append(
+            dict(
+                trial=i + 1,
+                track=track,
+                speed=speed,
+                reward=s.total_reward,
+                off_road=s.termination_reason == "off_road",
+            )
+        )
+        if report is not None:
+            report(label, seed, i + 1, s.total_reward)
+    return rows
+
+
+def evaluate_greedy(args, agent, cells) -> dict[str, float]:
+    """Mean reward per cell over args.eval_trials fixed-seed trials, no learning."""
+    from ibrl_controller.training import run_trial
+
+    out = {}
+    for track, speed in cells:
+        sim = _sim(args, track, speed, EVAL_SEED)
+        rewards = [
+            run_trial(sim, agent, track, speed).total_reward for _ in range(args.eval_trials)
+        ]
+        out[f"{track}@{speed:g}"] = float(np.mean(rewards))
+    return out
+
+
+def _handcoded():
+    from ibrl_controller.evaluation import HandcodedAgent
+
+    return HandcodedAgent()
+
+
+def run_one(job: tuple) -> dict:
+    """Train learner `name` with `seed`; the hand-coded controller on the same trials."""
+    name, seed, args, queue = job
+    report = None if queue is None else (lambda *m: queue.put(m))
+    t0 = time.perf_counter()
+    if name == "handcoded":
+        rows = _trial_rows(args, _handcoded(), seed, args.trials)
+        return dict(name=name, seed=seed, trials=rows, wall=time.perf_counter() - t0)
+    learner = LEARNERS[name](seed, args)
+    rows = _trial_rows(args, learner.agent, seed, args.trials, report, name)
+    wall = time.perf_counter() - t0
+    cfg = learner.core.cfg
+    cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
+    final = evaluate_greedy(args, learner.core, _cells(args))
+    return dict(
+        name=name, seed=seed, trials=rows, final=final, wall=wall, instances=learner.count()
+    )
+
+
+def _cells(args) -> list[tuple[str, float]]:
+    return [(t, float(v)) for v in args.speeds for t in args.tracks]
+
+
+# ---- analysis ------------------------------------------------------------------------------
+def trials_to(ratio: np.ndarray, threshold: float) -> float:
+    """1-based index of the first trial with cost ratio <= threshold (nan: not reached)."""
+    hit = np.flatnonzero(ratio <= threshold)
+    return float(hit[0] + 1) if len(hit) else math.nan
+
+
+def cycle_ratio(cost: np.ndarray, ref: np.ndarray, window: int) -> np.ndarray:
+    """Cost over the last `window` trials (one schedule cycle) / the hand-coded cost over the
+    same trials; nan until a full window exists. This is an honest running ratio: the same
+    trials for both controllers, no smoothing beyond one cycle of the schedule."""
+    out = np.full(len(cost), np.nan)
+    for i in range(window - 1, len(cost)):
+        out[i] = cost[i - window + 1 : i + 1].sum() / ref[i - window + 1 : i + 1].sum()
+    return out
+
+
+def _fmt(x: float, nd: int = 0) -> str:
+    return "not reached" if not math.isfinite(x) else f"{x:.{nd}f}"
+
+
+def _reached(values: list[float]) -> str:
+    ok = [v for v in values if math.isfinite(v)]
+    if not ok:
+        return "not reached"
+    mean = f"{np.mean(ok):.0f}"
+    return mean if len(ok) == len(values) else f"{mean} ({len(ok)}/{len(values)} seeds)"
+
+
+def analyse(results: list[dict], args) -> tuple[str, dict]:
+    """The markdown table and a summary dict."""
+    cells = _cells(args)
+    ref_by_seed = {r["seed"]: r for r in results if r["name"] == "handcoded"}
+    hc_final = evaluate_greedy(args, _handcoded(), cells)
+    lines, summary = [], {"handcoded_final": hc_final, "learners": {}}
+    for name in [n for n in args.learners]:
+        runs = sorted((r for r in results if r["name"] == name), key=lambda r: r["seed"])
+        lines += [
+            f"**{LABELS.get(name, name)}**: {len(runs)} seeds x {args.trials} trials of "
+            f"{args.trial_time:g} s (schedule cycling {len(cells)} track/speed cells); final = "
+            f"greedy policy after training, {args.eval_trials} fixed-seed trial(s) per cell, "
+            "mean over seeds (min-max in brackets).",
+            "",
+            "| track | speed [m/s] | final reward | hand-coded | ratio (cost) | "
+            "trials to 1.5x | trials to 3x |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        info = {"cells": {}}
+        for track, speed in cells:
+            key = f"{track}@{speed:g}"
+            finals = np.array([r["final"][key] for r in runs])
+            hc = hc_final[key]
+            ttt = {thr: [] for thr in THRESHOLDS}
+            for r in runs:
+                ref = ref_by_seed[r["seed"]]["trials"]
+                idx = [
+                    i
+                    for i, t in enumerate(r["trials"])
+                    if (t["track"], t["speed"]) == (track, speed)
+                ]
+                ratio = np.array([r["trials"][i]["reward"] / ref[i]["reward"] for i in idx])
+                for thr in THRESHOLDS:
+                    k = trials_to(ratio, thr)
+                    ttt[thr].append(float(idx[int(k) - 1] + 1) if math.isfinite(k) else math.nan)
+            ratio = finals.mean() / hc
+            lines.append(
+                f"| {track} | {speed:g} | {finals.mean():.4f} [{finals.min():.4f}, "
+                f"{finals.max():.4f}] | {hc:.4f} | {ratio:.2f} | {_reached(ttt[1.5])} | "
+                f"{_reached(ttt[3.0])} |"
+            )
+            info["cells"][key] = dict(
+                final=finals.tolist(),
+                handcoded=hc,
+                ratio=ratio,
+                trials_to={str(k): v for k, v in ttt.items()},
+            )
+        all_final = np.mean([np.mean(list(r["final"].values())) for r in runs])
+        hc_all = float(np.mean(list(hc_final.values())))
+        window = len(cells)
+        ttt_all = {thr: [] for thr in THRESHOLDS}
+        for r in runs:
+            cost = -np.array([t["reward"] for t in r["trials"]])
+            ref = -np.array([t["reward"] for t in ref_by_seed[r["seed"]]["trials"]])
+            cr = cycle_ratio(cost, ref, window)
+            for thr in THRESHOLDS:
+                ttt_all[thr].append(trials_to(cr, thr))
+        lines.append(
+            f"| **all** | | {all_final:.4f} | {hc_all:.4f} | {all_final / hc_all:.2f} | "
+            f"{_reached(ttt_all[1.5])} | {_reached(ttt_all[3.0])} |"
+        )
+        off = [sum(t["off_road"] for t in r["trials"]) for r in runs]
+        last_off = [
+            max([t["trial"] for t in r["trials"] if t["off_road"]], default=0) for r in runs
+        ]
+        lines += [
+            "",
+            f"Trials to a threshold: per cell, the first training trial (counting all trials) "
+            f"whose cost is within the threshold of the hand-coded cost on the same trial; "
+            f"**all**: the first trial at which the cost of the last {window} trials (one "
+            "schedule cycle) is within it. Training trials include exploration. "
+            f"Off-road trials per seed: {off}; last off-road trial per seed: {last_off}. "
+            f"Instances at the end: {[r['instances'] for r in runs]}. "
+            f"Wall time per seed: {[round(r['wall']) for r in runs]} s.",
+            "",
+        ]
+        info.update(
+            final_mean=all_final,
+            ratio=all_final / hc_all,
+            off_road=off,
+            last_off_road=last_off,
+            trials_to_all={str(k): v for k, v in ttt_all.items()},
+        )
+        summary["learners"][name] = info
+    return "\n".join(lines), summary
+
+
+def _band(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean over seeds and a 95 % t-interval (no band for one seed)."""
+    from scipy import stats
+
+    mean = rows.mean(axis=0)
+    n = rows.shape[0]
+    if n < 2:
+        return mean, mean, mean
+    half = stats.t.ppf(0.975, n - 1) * rows.std(axis=0, ddof=1) / math.sqrt(n)
+    return mean, mean - half, mean + half
+
+
+def plot(results: list[dict], args, path: Path) -> None:
+    """Top: cost per trial (log), mean over seeds with a 95 % t-band (the band's lower edge is
+    floored at 1e-4 for the log axis). Bottom: per seed, the cost of the last schedule cycle (one
+    trial per track x speed) over the hand-coded cost of the very same trials (same start
+    offsets), mean over seeds with a 95 % band: the ratio the 'all' row's trials-to-threshold
+    uses. A per-trial ratio is dominated by the trials whose start offset happens to be ~0."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(2, 1, figsize=(8, 7.5), sharex=True)
+    trials = np.arange(1, args.trials + 1)
+    cost = {}
+    for name in ["handcoded", *args.learners]:
+        runs = sorted((r for r in results if r["name"] == name), key=lambda r: r["seed"])
+        cost[name] = np.array([[-t["reward"] for t in r["trials"]] for r in runs])
+        mean, lo, hi = _band(cost[name])
+        label = f"{LABELS.get(name, name)} ({len(runs)} seeds)"
+        (line,) = ax.plot(trials, mean, lw=1.2, label=label)
+        ax.fill_between(trials, np.maximum(lo, 1e-4), hi, color=line.get_color(), alpha=0.2)
+        if name != "handcoded":
+            window = len(args.tracks) * len(args.speeds)
+            ratio = np.array(
+                [cycle_ratio(c, h, window) for c, h in zip(cost[name], cost["handcoded"])]
+            )
+            mean, lo, hi = _band(ratio)
+            (line,) = bx.plot(trials, mean, lw=1.2, color=line.get_color(), label=label)
+            bx.fill_between(trials, np.maximum(lo, 0.1), hi, color=line.get_color(), alpha=0.2)
+    for thr in THRESHOLDS:
+        bx.axhline(thr, color="grey", ls="--", lw=0.8)
+    bx.axhline(1.0, color="C0", lw=0.8, label="hand-coded")
+    ax.set_yscale("log")
+    bx.set_yscale("log")
+    bx.set_xlabel("trial")
+    ax.set_ylabel("cost per trial = -reward")
+    bx.set_ylabel("cost / hand-coded cost\n(last schedule cycle, same trials)")
+    ax.set_title(
+        f"Lane following, simple dynamics; {'/'.join(args.tracks)} x "
+        f"{'/'.join(f'{v:g}' for v in args.speeds)} m/s cycled, {args.trial_time:g} s trials\n"
+        "training trials (with exploration), mean over seeds, 95% band, unsmoothed",
+        fontsize=10,
+    )
+    for a in (ax, bx):
+        a.grid(True, which="both", alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# ---- main ----------------------------------------------------------------------------------
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--seeds", type=int, default=3, help="number of seeds (0..n-1)")
+    p.add_argument("--trials", type=int, default=120, help="training trials per seed")
+    p.add_argument("--trial-time", type=float, default=60.0, help="[s] per trial")
+    p.add_argument("--tracks", nargs="+", default=list(TRACKS))
+    p.add_argument("--speeds", nargs="+", type=float, default=list(SPEEDS))
+    p.add_argument("--eval-trials", type=int, default=2, help="greedy trials per cell at the end")
+    p.add_argument("--learners", nargs="+", default=["model_free"], choices=sorted(LEARNERS))
+    p.add_argument("--config", default=str(ROOT / "config" / "ibrl_controller.yaml"))
+    p.add_argument(
+        "-p",
+        "--param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="controller override (learner.<key> for the learner)",
+    )
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
+    p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
+    p.add_argument("--replot", metavar="JSON", help="only redraw the plot from a saved run")
+    args = p.parse_args(argv)
+    if args.smoke:
+        args.seeds, args.trials, args.trial_time = 2, 4, 8.0
+        args.tracks, args.speeds, args.eval_trials = ["oval", "winding"], [25.0], 1
+    if args.seeds < 1 or args.trials < 1 or args.workers < 1 or args.eval_trials < 1:
+        p.error("--seeds, --trials, --workers and --eval-trials must be >= 1")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if args.replot:
+        saved = json.loads(Path(args.replot).read_text(encoding="utf-8"))
+        for key in ("trials", "tracks", "speeds", "trial_time", "learners"):
+            setattr(args, key, saved["args"][key])
+        plot(saved["runs"], args, out / "figure4_simple.png")
+        return 0
+    ctx = get_context("spawn")
+    queue = ctx.Manager().Queue()
+    jobs = [(name, s, args, queue) for name in args.learners for s in range(args.seeds)]
+    jobs += [("handcoded", s, args, None) for s in range(args.seeds)]
+    total = len(args.learners) * args.seeds * args.trials
+    t0, done, results = time.perf_counter(), 0, []
+    print(
+        f"figure4: {len(jobs)} runs on {args.workers} workers, {total} learning trials", flush=True
+    )
+    with ctx.Pool(min(args.workers, len(jobs))) as pool:
+        pending = pool.map_async(run_one, jobs)
+        while not pending.ready() or not queue.empty():
+            try:
+                name, seed, trial, reward = queue.get(timeout=0.5)
+            except Exception:  # queue.Empty (the manager's proxy raises the stdlib one)
+                continue
+            done += 1
+            if trial % max(1, args.trials // 10) == 0 or trial == args.trials:
+                print(
+                    f"  [{done:5d}/{total}] {name} seed {seed} trial {trial:4d} "
+                    f"reward {reward:9.4f}  {time.perf_counter() - t0:6.0f} s",
+                    flush=True,
+                )
+        results = pending.get()
+    table, summary = analyse(results, args)
+    header = (
+        f"Command: `.venv/bin/python bench/experiments/figure4.py "
+        f"{' '.join(sys.argv[1:] if argv is None else argv)}`  \n"
+        f"Wall time: {time.perf_counter() - t0:.0f} s, {args.workers} workers. "
+        f"Date: {time.strftime('%Y-%m-%d')}.\n\n"
+    )
+    (out / "figure4_simple.md").write_text(header + table + "\n", encoding="utf-8")
+    (out / "figure4_simple.json").write_text(
+        json.dumps(
+            dict(args={k: v for k, v in vars(args).items()}, summary=summary, runs=results),
+            indent=1,
+            default=float,
+        ),
+        encoding="utf-8",
+    )
+    plot(results, args, out / "figure4_simple.png")
+    print(table)
+    print(f"wrote {out / 'figure4_simple.png'}, {out / 'figure4_simple.md'}, .json")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
