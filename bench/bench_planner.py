@@ -1,11 +1,13 @@
 """Benchmark the planner (planning/): value-propagation updates per second on one core at
-10k and 50k instances, per strategy, and the share of a time budget actually used.
+10k and 50k instances, per strategy, the share of a time budget actually used, and the slice
+time (observe + plan: everything the planner does between two control steps) against the
+budget, p50 and p99.
 
 The memory is filled with instances spread over a 4-D state + 1-D action box (values from a
 smooth function), the DBN has learned a linear model of a random walk, and each slice is one
 observe() + plan(): updates mode (fixed count) for the rate, time mode for the budget share.
 
-    .venv/bin/python bench/bench_planner.py                       # ~1-2 min
+    .venv/bin/python bench/bench_planner.py                       # ~2 min
     .venv/bin/python bench/bench_planner.py --sizes 10000 --slices 100 --budget-time 0.01
 """
 
@@ -55,17 +57,20 @@ def step(s: np.ndarray, a: np.ndarray, rng) -> np.ndarray:
 
 
 def run(planner: Planner, slices: int, rng) -> tuple[float, list[float], list[int]]:
-    """(plan seconds, per-slice times, per-slice updates) over `slices` observe+plan."""
+    """(plan seconds, per-slice times, per-slice updates) over `slices` observe+plan; the
+    slices' CPU times go to run.cpu_times."""
     s = rng.uniform(-0.5, 0.5, STATE_DIM)
     total, times, ups = 0.0, [], []
+    run.cpu_times = []
     cpu0 = time.thread_time()
     for _ in range(slices):
         a = rng.uniform(-1, 1, 1)
         s2 = step(s, a, rng)
+        t0, c0 = time.perf_counter(), time.thread_time()
         planner.observe(s, a, -float(s2[0] ** 2 + s2[1] ** 2), s2, False)
-        t0 = time.perf_counter()
         st = planner.plan()
         dt = time.perf_counter() - t0
+        run.cpu_times.append(time.thread_time() - c0)
         total += dt
         times.append(dt)
         ups.append(st.updates_last_step + 0)
@@ -79,11 +84,19 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[10000, 50000])
     ap.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=STRATEGIES)
     ap.add_argument("--slices", type=int, default=40, help="observe+plan slices per run")
+    ap.add_argument("--time-slices", type=int, default=200, help="slices in time mode")
     ap.add_argument("--updates", type=int, default=10, help="updates per slice (updates mode)")
     ap.add_argument("--budget-time", type=float, default=0.005, help="[s] time-mode slice")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="the budget's clock: wall (perf_counter, as deployed) or cpu "
+                         "(thread_time: what the budget logic achieves without preemption "
+                         "on a shared machine)")  # fmt: skip
+    ap.add_argument("--verbose", action="store_true", help="print update / piece costs")
     a = ap.parse_args()
     cols = ["instances", "strategy", "updates/s", "per CPU s", "skipped",
-            "time mode: updates/slice", "budget used (mean)", "slice p99 / budget"]  # fmt: skip
+            "time mode: updates/slice", "budget used (mean)", "slice p50 / budget",
+            "slice p99 / budget", "max / budget", "(p99 - budget) / update",
+            "CPU: p50 / budget", "CPU: p99 / budget"]  # fmt: skip
     print("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols))
     for n in a.sizes:
         for strategy in a.strategies:
@@ -102,18 +115,34 @@ def main() -> None:
             sims = planner.stats.updates - up0 + planner.stats.skipped - skipped0
             rate = sims / total
             cpu_rate = sims / max(run.cpu, 1e-9)
-            planner.budget = Budget(BudgetConfig("time", time=a.budget_time))
+            clock = time.perf_counter if a.clock == "wall" else time.thread_time
+            planner.budget = Budget(BudgetConfig("time", time=a.budget_time), clock)
             used = []
-            times, ups = [], []
-            for _ in range(a.slices):
+            times, ups, cpus = [], [], []
+            for _ in range(a.time_slices):
                 _, t, u = run(planner, 1, rng)
                 times += t
                 ups += u
+                cpus += run.cpu_times
                 used.append(planner.stats.budget_used)
-            p99 = np.percentile(times, 99) / a.budget_time
+            b = a.budget_time
+            p50, p99 = np.percentile(times, 50), np.percentile(times, 99)
+            u = planner.budget.update_cost
+            over = f"{(p99 - b) / u:.2f}" if u > 0 else "-"
             row = [n, strategy, f"{rate:.0f}", f"{cpu_rate:.0f}", planner.stats.skipped - skipped0,
-                   f"{np.mean(ups):.1f}", f"{np.mean(used):.2f}", f"{p99:.2f}"]  # fmt: skip
+                   f"{np.mean(ups):.1f}", f"{np.mean(used):.2f}", f"{p50 / b:.2f}",
+                   f"{p99 / b:.2f}", f"{max(times) / b:.2f}", over,
+                   f"{np.percentile(cpus, 50) / b:.2f}",
+                   f"{np.percentile(cpus, 99) / b:.2f}"]  # fmt: skip
             print("| " + " | ".join(map(str, row)) + " |", flush=True)
+            if a.verbose:
+                print(
+                    f"    update {planner.budget.update_cost * 1e3:.2f} ms, pieces "
+                    + ", ".join(
+                        f"{k} {v * 1e3:.2f} ms" for k, v in planner.budget.piece_cost.items()
+                    ),
+                    flush=True,
+                )
             learner.q.check_consistency()
 
 

@@ -1,12 +1,13 @@
 """Learning curves on the lane-following task: model-free IBRL against each planning strategy
 (Forbes & Andre, Section 3, Figure 4), same seeds, reward per trial against trials.
 
-Each (strategy, seed) run trains a fresh controller (default features, feed-forward steering)
+Each (strategy, seed) run trains a fresh controller (config/ibrl_controller.yaml, seed replaced)
 with training.train; planning strategies run through PlanningController with a fixed update
 budget per control step (deterministic). Runs go to a process pool (2 workers by default).
-Writes a JSON of every trial, a PNG plot and a markdown table (printed, and into --table).
+Writes a JSON of every trial (with the git commit and controller config), a PNG plot and a
+markdown table (printed, and into --table), rewritten after every finished run.
 
-    .venv/bin/python bench/planning_curves.py                         # ~20-30 min on 2 cores
+    .venv/bin/python bench/planning_curves.py --trials 25             # ~25-40 min on 2 shared cores
     .venv/bin/python bench/planning_curves.py --trials 10 --seeds 0   # smoke run
 """
 
@@ -36,21 +37,20 @@ def run_one(args: tuple) -> dict:
     strategy, seed, a = args
     from highway_sim.schedule import TrialSchedule
     from highway_sim.simulator import SimConfig, Simulator
-    from ibrl_controller.controller import ControllerConfig, ControllerCore
-    from ibrl_controller.planning import Planner, PlannerConfig, PlanningController
+    from ibrl_controller.controller import ControllerCore, load_controller_config
+    from ibrl_controller.planning import PlannerConfig, PlanningController
     from ibrl_controller.training import train
 
     sim = Simulator(
         SimConfig(track=a["track"], speed=a["speed"], max_trial_time=a["trial_time"]), seed=seed
     )
-    core = ControllerCore(ControllerConfig(seed=seed))
+    core = ControllerCore(load_controller_config(a["controller_config"], {"seed": seed}))
     ctl, planner = core, None
     if strategy != "model_free":
-        lo, hi = core.features.nominal_ranges()
         cfg = PlannerConfig(strategy=strategy, budget_mode="updates",
                             budget_updates=a["updates"], seed=seed)  # fmt: skip
-        planner = Planner.build(core.learner, cfg, state_scale=(hi - lo) / 2)
-        ctl = PlanningController(core, planner)
+        ctl = PlanningController.build(core, cfg)  # DBN over the controller's features
+        planner = ctl.planner
     t0 = time.perf_counter()
     recs = train(sim, ctl, TrialSchedule.single(a["track"], a["speed"]), a["trials"])
     out = {
@@ -76,8 +76,8 @@ def summarise(results: list[dict], strategies, trials: int) -> str:
     wins = [(lo, hi) for lo, hi in itertools.pairwise(edges) if lo < trials]
     wins[-1] = (wins[-1][0], min(wins[-1][1], trials))
     head = "| strategy | " + " | ".join(f"trials {lo + 1}-{hi}" for lo, hi in wins)
-    head += " | off-road trials | first trial w/o crash (mean) |"
-    rows = [head, "|" + "---|" * (len(wins) + 3)]
+    head += " | all trials | off-road trials | first trial w/o crash (mean) | wall s (mean) |"
+    rows = [head, "|" + "---|" * (len(wins) + 5)]
     for st in strategies:
         runs = [r for r in results if r["strategy"] == st]
         if not runs:
@@ -89,7 +89,10 @@ def summarise(results: list[dict], strategies, trials: int) -> str:
         first = np.mean(
             [next((i + 1 for i, c in enumerate(r["off_road"]) if not c), np.nan) for r in runs]
         )
-        rows.append(f"| {st} | " + " | ".join(cells) + f" | {crashes:.1f} | {first:.1f} |")
+        allm = f"{R.mean():.2f} ± {R.mean(axis=1).std():.2f}"
+        wall = np.mean([r["wall"] for r in runs])
+        rows.append(f"| {st} (n={len(runs)}) | " + " | ".join(cells)
+                    + f" | {allm} | {crashes:.1f} | {first:.1f} | {wall:.0f} |")  # fmt: skip
     return "\n".join(rows)
 
 
@@ -112,7 +115,7 @@ def plot(results: list[dict], strategies, path: Path, title: str) -> None:
         ax.plot(t, m, label=f"{st} (n={len(runs)})")
         ax.fill_between(t, sm.min(axis=0), sm.max(axis=0), alpha=0.15)
     ax.set_xlabel("trial")
-    ax.set_ylabel("reward per trial (5-trial moving average)")
+    ax.set_ylabel("reward per trial (5-trial moving average)\nline: mean, band: min-max over seeds")
     ax.set_yscale("symlog", linthresh=0.1)
     ax.set_title(title)
     ax.grid(alpha=0.3)
@@ -122,9 +125,42 @@ def plot(results: list[dict], strategies, path: Path, title: str) -> None:
     fig.savefig(path, dpi=110)
 
 
+def provenance(controller_config: Path) -> dict:
+    """What the curves were run with: git commit (+ dirty files), the controller config."""
+    import dataclasses
+    import subprocess
+
+    from ibrl_controller.controller import load_controller_config
+
+    where = os.environ.get("IBRL_GIT_ROOT", ROOT)  # a snapshot run names its checkout
+
+    def git(*cmd):
+        try:
+            return subprocess.run(["git", *cmd], capture_output=True, text=True, cwd=where,
+                                  timeout=10).stdout.strip()  # fmt: skip
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    cfg = load_controller_config(controller_config, {"seed": 0})
+    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": git("status", "--short"),
+            "controller_config_file": str(controller_config),
+            "controller_config": dataclasses.asdict(cfg)}  # fmt: skip
+
+
+def write_outputs(results, a, title, done: bool) -> str:
+    """Plot + table (also for partial results, so a cut-short run still leaves both)."""
+    plot(results, a.strategies, a.plot, title)
+    table = summarise(results, a.strategies, a.trials)
+    n = len(a.seeds) * len(a.strategies)
+    status = "" if done else f"**partial: {len(results)} of {n} runs finished**\n\n"
+    a.table.parent.mkdir(parents=True, exist_ok=True)
+    a.table.write_text(f"{title}\n\n{status}{table}\n")
+    return table
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--trials", type=int, default=40)
+    ap.add_argument("--trials", type=int, default=25)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--strategies", nargs="+", default=list(STRATEGIES), choices=STRATEGIES)
     ap.add_argument("--updates", type=int, default=5, help="planning updates per control step")
@@ -132,36 +168,43 @@ def main() -> None:
     ap.add_argument("--speed", type=float, default=25.0)
     ap.add_argument("--trial-time", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--controller-config", type=Path, default=ROOT / "config/ibrl_controller.yaml")
     ap.add_argument("--from-json", action="store_true", help="only re-plot / re-tabulate --json")
     ap.add_argument("--json", type=Path, default=ROOT / "bench/results/planning_curves.json")
     ap.add_argument("--plot", type=Path, default=ROOT / "docs/img/planning_curves.png")
     ap.add_argument("--table", type=Path, default=ROOT / "bench/results/planning_curves.md")
     a = ap.parse_args()
     conf = {"trials": a.trials, "updates": a.updates, "track": a.track, "speed": a.speed,
-            "trial_time": a.trial_time}  # fmt: skip
+            "trial_time": a.trial_time, "controller_config": str(a.controller_config)}  # fmt: skip
     # longest runs first, so the pool's two workers finish together
     order = sorted(a.strategies, key=lambda s: s == "model_free")
     tasks = [(st, seed, conf) for seed in a.seeds for st in order]  # every strategy early
     t0 = time.perf_counter()
+    title = (f"{a.track} at {a.speed:g} m/s, {a.trial_time:g} s trials, "
+             f"{a.updates} planning updates/step, seeds {a.seeds}")  # fmt: skip
     if a.from_json:
         saved = json.loads(a.json.read_text())
         results, conf, a.seeds = saved["runs"], saved["config"], saved["seeds"]
         a.trials, a.updates, a.speed = conf["trials"], conf["updates"], conf["speed"]
         a.track, a.trial_time = conf["track"], conf["trial_time"]
+        title = (f"{a.track} at {a.speed:g} m/s, {a.trial_time:g} s trials, "
+                 f"{a.updates} planning updates/step, seeds {a.seeds}")  # fmt: skip
     else:
         results = []
+        prov = provenance(a.controller_config)
         a.json.parent.mkdir(parents=True, exist_ok=True)
         with get_context("spawn").Pool(a.workers) as pool:
             for r in pool.imap_unordered(run_one, tasks):
                 results.append(r)  # saved as they come: a cut-short run keeps its results
-                a.json.write_text(json.dumps({"config": conf, "seeds": a.seeds, "runs": results}))
-    title = (f"{a.track} at {a.speed:g} m/s, {a.trial_time:g} s trials, "
-             f"{a.updates} planning updates/step, seeds {a.seeds}")  # fmt: skip
-    plot(results, a.strategies, a.plot, title)
-    table = summarise(results, a.strategies, a.trials)
-    a.table.write_text(f"{title}\n\n{table}\n")
+                a.json.write_text(
+                    json.dumps(
+                        {"config": conf, "seeds": a.seeds, "provenance": prov, "runs": results}
+                    )
+                )
+                write_outputs(results, a, title, done=False)
+    table = write_outputs(results, a, title, done=True)
     print(table)
-    print(f"total {time.perf_counter() - t0:.0f} s; plot {a.plot}; data {a.json}")
+    print(f"total {time.perf_counter() - t0:.0f} s; plot {a.plot}; data {a.json}; table {a.table}")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,10 @@ planner_node:
     model_change_tol: 0.001   # sweeping: relative model change that raises priorities
     model_push_cap: 32        # sweeping: most instances queued per model change
     refresh_every: 20         # [transitions] predecessor index rebuilt at most this often
+    # deferred work, done in pieces inside the slices (budget_mode time) or whole (updates)
+    index_shard: 4096         # [instances] predecessor-index shard (rebuilt in 2 budgeted pieces)
+    maintenance_batch: 2048   # [instances] sweeping: model-change pass batch (one piece)
+    maintenance_share: 0.5    # time mode: share of a slice deferred work may take before updates
     # guards against planning amplifying over-estimation (calibration failure mode 6)
     alpha_scale: 0.5          # planning step size = alpha_scale * alpha(t) ...
     alpha_max: 0.5            # ... at most this

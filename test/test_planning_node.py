@@ -17,9 +17,11 @@ from rclpy.parameter import Parameter
 from ibrl_controller.controller import ControllerConfig, ControllerCore
 from ros_harness import Collector, ros_env
 
+LANE = ("lateral_offset", "heading_error", "curvature", "preview_curvature_2")
 
-def _learner():
-    return ControllerCore(ControllerConfig(seed=0)).learner
+
+def _learner():  # the lane state: the node's default `features` and DBN structure
+    return ControllerCore(ControllerConfig(seed=0, features=LANE)).learner
 
 
 def test_help_answers_and_standalone_refuses_without_checkpoint():
@@ -41,7 +43,8 @@ def test_composed_planner_updates_the_shared_learner(make_node, executor, spin_u
     make_node(HighwaySimNode, parameter_overrides=[
         Parameter("max_trial_time", value=3.0), Parameter("track", value="oval"),
         Parameter("speed", value=25.0)])  # fmt: skip
-    make_node(IBRLControllerNode, learner=learner)
+    make_node(IBRLControllerNode, learner=learner,
+              parameter_overrides=[Parameter("features", value=list(LANE))])  # fmt: skip
     planner_node = make_node(make_planner_node, learner, parameter_overrides=[
         Parameter("strategy", value="prioritized_sweeping"),
         Parameter("budget_updates", value=3), Parameter("stats_period", value=5)])  # fmt: skip

@@ -203,11 +203,12 @@ def test_planning_controller_trains_headless(strategy):
 
     def run():
         sim = Simulator(SimConfig(track="oval", speed=25.0, max_trial_time=4.0), seed=0)
-        core = ControllerCore(ControllerConfig(seed=0))
-        lo, hi = core.features.nominal_ranges()
-        planner = Planner.build(core.learner, PlannerConfig(strategy=strategy, budget_updates=3),
-                                state_scale=(hi - lo) / 2)  # fmt: skip
-        recs = train(sim, PlanningController(core, planner), TrialSchedule.single("oval", 25), 4)
+        # the lane state the DBN structure (LANE_STRUCTURE) is written for
+        lane = ("lateral_offset", "heading_error", "curvature", "preview_curvature_2")
+        core = ControllerCore(ControllerConfig(seed=0, features=lane))
+        ctl = PlanningController.build(core, PlannerConfig(strategy=strategy, budget_updates=3))
+        planner = ctl.planner
+        recs = train(sim, ctl, TrialSchedule.single("oval", 25), 4)
         steps = sum(r.summary.steps for r in recs)
         return [r.summary.total_reward for r in recs], planner, core, steps
 

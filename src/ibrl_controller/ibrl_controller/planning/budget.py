@@ -5,8 +5,12 @@ mode 'time'     a wall-clock slice per control step (seconds, time.perf_counter)
                 more update (running mean of measured update costs) fits, so a slice does not
                 overrun by a whole update (a slice that could afford none halves the estimate,
                 so a stale, too high estimate is measured again).
+                Deferred bookkeeping (successor-index shards, model-change batches) runs in
+                pieces under the same rule (`affords`, a running mean cost per kind), so
+                every slice ends within the budget plus the overrun of at most one piece or
+                update whose cost exceeded its running mean.
 mode 'updates'  a fixed number of value-propagation updates per step: deterministic, for
-                reproducible runs and learning curves.
+                reproducible runs and learning curves (the deferred work runs whole).
 """
 
 from __future__ import annotations
@@ -44,14 +48,37 @@ class Budget:
         self.cfg = config
         self.clock = clock
         self.update_cost = 0.0  # running mean of one update's cost [s]
+        self.piece_cost: dict[str, float] = {}  # running mean cost of a deferred-work piece
         self._t0 = self._last = 0.0
         self._n = 0
+        self._refused: set[str] = set()  # kinds that did not fit even an empty slice
 
     def start(self) -> None:
         if self.cfg.mode == "time" and self._n == 0 and self.update_cost > 0.0:
             self.update_cost *= 0.5  # the last slice did nothing: re-measure eventually
+        for kind in self._refused:  # likewise for a piece that never fits
+            self.piece_cost[kind] *= 0.5
+        self._refused = set()
         self._t0 = self._last = self.clock()
         self._n = 0
+
+    def affords(self, kind: str, limit: float | None = None, extra: float = 0.0) -> bool:
+        """May one more piece of deferred work of `kind` run: does the elapsed time plus its
+        running mean cost (plus `extra` seconds of work it must be followed by) fit `limit`
+        seconds (default the whole budget)? Always in updates mode (not budgeted there)."""
+        if self.cfg.mode == "updates":
+            return True
+        limit = self.cfg.time if limit is None else min(limit, self.cfg.time)
+        ok = self.elapsed() + self.piece_cost.get(kind, 0.0) + extra <= limit
+        if not ok and limit >= self.cfg.time and kind in self.piece_cost:
+            self._refused.add(kind)
+        return ok
+
+    def measure(self, kind: str, seconds: float) -> None:
+        """A piece of `kind` took `seconds`: update its running mean cost."""
+        old = self.piece_cost.get(kind, 0.0)
+        self.piece_cost[kind] = seconds if old == 0.0 else 0.8 * old + 0.2 * seconds
+        self._refused.discard(kind)
 
     def allows(self, n_done: int) -> bool:
         now = self.clock()
@@ -66,6 +93,10 @@ class Budget:
         if n_done >= self.cfg.max_updates:
             return False
         return (now - self._t0) + self.update_cost <= self.cfg.time
+
+    def mark(self) -> None:
+        """The next update's cost is measured from now (work in between is not an update)."""
+        self._last = self.clock()
 
     def elapsed(self) -> float:
         return self.clock() - self._t0

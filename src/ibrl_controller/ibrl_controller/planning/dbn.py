@@ -274,11 +274,11 @@ class DBNModel:
             out |= {">": x > v, ">=": x >= v, "<": x < v, "<=": x <= v}[op]
         return out
 
-    def outcome_change(self, S, A) -> tuple[np.ndarray, np.ndarray]:
-        """Effect of the last parameter change on the predicted outcome of rows (S, A):
-        |phi_j . dtheta_j| per next-state node (m, ds), scaled, and |delta r| (m,). The
-        model-change term of generalized prioritized sweeping (Andre et al. 1997)."""
-        u = self.last_update
+    def outcome_change(self, S, A, update: ModelUpdate | None = None):
+        """Effect of a parameter change (`update`, default the last) on the predicted outcome
+        of rows (S, A): |phi_j . dtheta_j| per next-state node (m, ds), scaled, and |delta r|
+        (m,). The model-change term of generalized prioritized sweeping (Andre et al. 1997)."""
+        u = self.last_update if update is None else update
         if u is None:
             return np.zeros((len(S), self.state_dim)), np.zeros(len(S))
         dS = np.column_stack(

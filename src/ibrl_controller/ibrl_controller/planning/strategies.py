@@ -3,7 +3,11 @@ Section 2): random stored pairs (Dyna), forward search from the current pair, ba
 to the likely predecessors of the current state. Prioritized sweeping is in sweeping.py.
 
 A strategy hands the planner one pair at a time (`next_pair`, None when it has nothing left);
-the planner runs value propagation on it and reports back (`after_backup`).
+the planner runs value propagation on it and reports back (`after_backup`). Bookkeeping that
+grows with the number of instances (the successor-index refresh, sweeping's model-change pass)
+is deferred work handed out in pieces (`maintenance`), so that a time-budgeted slice can run it
+piece by piece between updates; the update-count mode does it all at once
+(`finish_maintenance`) at the start of a slice.
 """
 
 from __future__ import annotations
@@ -27,12 +31,33 @@ class Strategy:
     def on_observe(self, s, a, r: float, s2, terminal: bool) -> None:
         """A real transition arrived and the model was updated."""
 
+    def maintenance(self):
+        """The next piece of deferred work as (kind, callable), or None if there is none:
+        here the successor-index refresh, shard by shard, for strategies that use it."""
+        idx = self.p.successors
+        if self.uses_successors and (idx.pending or idx.begin_refresh()):
+            return (idx.next_stage, idx.refresh_step)
+        return None
+
+    def finish_maintenance(self) -> None:
+        """All deferred work at once (update-count mode)."""
+        if self.uses_successors:
+            self.p.successors.refresh()
+
     def begin_slice(self) -> None:
-        """A planning slice starts (between two control steps)."""
+        """A planning slice starts (between two control steps), after the deferred work."""
 
     def next_pair(self) -> tuple[np.ndarray, int] | None:
         """(x = [s, a], slot or -1) to simulate next, or None when there is nothing to do."""
         return None
+
+    def search_kind(self) -> str | None:
+        """If choosing the next pair costs a search of its own (forward: a model rollout),
+        its budget kind, so the budget can check it before `search()` runs it; else None."""
+        return None
+
+    def search(self) -> None:
+        """Run the search announced by `search_kind`."""
 
     def after_backup(self, x: np.ndarray, slot: int, backup) -> None:
         """The pair was backed up (or skipped: backup.skipped)."""
@@ -75,38 +100,49 @@ class ForwardSearch(Strategy):
         self.current: tuple[np.ndarray, np.ndarray, bool] | None = None  # (x_t, s_{t+1}, term)
         self.pending: list[np.ndarray] = []
         self.rollouts = 0
+        self._build: tuple[np.ndarray, list] | None = None  # (state, pairs) of a rollout
 
     def on_observe(self, s, a, r, s2, terminal):
         self.current = (np.concatenate([s, a]), np.asarray(s2, float), bool(terminal))
 
     def begin_slice(self):
-        self.pending, self.rollouts = [], 0
+        self.pending, self.rollouts, self._build = [], 0, None
 
-    def _rollout(self) -> list[np.ndarray]:
+    def _rollout_step(self) -> None:
+        """One simulated step of the rollout under construction (a beam search for the greedy
+        action and a model prediction); the last one queues the rollout's pairs."""
         p, q = self.p, self.p.q
-        x0, s, terminal = self.current
-        pairs = []
+        x0, s0, terminal = self.current
+        if self._build is None:
+            self._build = (s0, [])
+        s, pairs = self._build
         if not terminal:
-            half = 0.5 * (q.action_high - q.action_low)
-            for k in range(p.cfg.horizon):
-                a = q.search.argsup(s, None, None)
-                if k == 0 and self.rollouts > 0:
-                    noise = p.rng.normal(0.0, p.cfg.rollout_noise, q.action_dim) * half
-                    a = np.clip(a + noise, q.action_low, q.action_high)
-                x = np.concatenate([s, a])
-                pairs.append(x)
-                S2, _, T = p.model.predict(s[None], a[None])
-                if T[0] or not np.all(np.isfinite(S2[0])):
-                    break
-                s = S2[0]
+            a = q.search.argsup(s, None, None)
+            if not pairs and self.rollouts > 0:  # later rollouts perturb their first action
+                half = 0.5 * (q.action_high - q.action_low)
+                noise = p.rng.normal(0.0, p.cfg.rollout_noise, q.action_dim) * half
+                a = np.clip(a + noise, q.action_low, q.action_high)
+            pairs.append(np.concatenate([s, a]))
+            S2, _, T = p.model.predict(s[None], a[None])
+            if not (T[0] or not np.all(np.isfinite(S2[0])) or len(pairs) >= p.cfg.horizon):
+                self._build = (S2[0], pairs)
+                return
+        self._build = None
         self.rollouts += 1
-        return [*pairs[::-1], x0]  # furthest first, the current pair last
+        self.pending = [*pairs[::-1], x0]  # furthest first, the current pair last
+
+    def search_kind(self):
+        # one rollout step at a time: a whole rollout costs `horizon` beam searches
+        return "rollout_step" if self.current is not None and not self.pending else None
+
+    def search(self) -> None:
+        self._rollout_step()
 
     def next_pair(self):
         if self.current is None:
             return None
-        if not self.pending:
-            self.pending = self._rollout()
+        while not self.pending:
+            self._rollout_step()
         return self.pending.pop(0), -1
 
 
@@ -131,7 +167,6 @@ class BackwardSearch(Strategy):
         self.current = np.asarray(s2, float)
 
     def begin_slice(self):
-        self.p.successors.refresh()
         self.frontier, self.pairs, self.seen, self._weight = [], [], set(), {}
         if self.current is not None:
             self._push_state(self.current, 1.0)

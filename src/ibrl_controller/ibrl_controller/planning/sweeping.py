@@ -15,6 +15,10 @@ it were backed up now: |Delta Theta . dQ(x_i)/dTheta| for the changes of the val
                  outcome, outcome_change in dbn.py; g = spread of the stored values per
                  kernel unit, a coarse sensitivity of Q to s'); only when the model's relative
                  change exceeds model_change_tol, and only the top model_push_cap instances.
+                 The pass over all instances is deferred work: it runs in batches of
+                 maintenance_batch instances as budgeted pieces of the planning slices
+                 (model changes arriving meanwhile add up, dTheta being linear in phi . dTheta,
+                 and are swept by the next pass).
   new instance   a newly stored instance is itself unswept: it enters with the learner's last
                  |TD error|, and its predecessors gain as for a value change of that size.
 
@@ -29,9 +33,11 @@ from __future__ import annotations
 import heapq
 import logging
 import weakref
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from .dbn import ModelUpdate
 from .strategies import Strategy
 
 _log = logging.getLogger(__name__)
@@ -54,6 +60,28 @@ def _listener(ref: weakref.ref):
     return listen
 
 
+def _add_change(total: ModelUpdate | None, upd: ModelUpdate) -> ModelUpdate:
+    """Sum of parameter changes (outcome_change is linear in dtheta); the first is kept as is."""
+    if total is None:
+        return upd
+    return ModelUpdate(upd.errors, upd.reward_error,
+                       [a + b for a, b in zip(total.dtheta, upd.dtheta)],
+                       total.dtheta_reward + upd.dtheta_reward,
+                       max(total.relative_change, upd.relative_change))  # fmt: skip
+
+
+@dataclass
+class _ModelPass:
+    """A model-change pass under way over the instances alive when it started."""
+
+    delta: ModelUpdate
+    ids: np.ndarray
+    g: float
+    cursor: int = 0
+    top_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    top_pr: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
 class PrioritizedSweeping(Strategy):
     name = "prioritized_sweeping"
     uses_successors = True
@@ -66,6 +94,12 @@ class PrioritizedSweeping(Strategy):
         self._changed: list[tuple[np.ndarray, np.ndarray]] = []  # (slots, |dQ|) not yet swept
         self.closed = False
         self.pushes = 0
+        self._model_delta: ModelUpdate | None = None  # model change not yet swept
+        self._pass: _ModelPass | None = None  # the model-change pass under way
+        self.model_passes = 0
+        self._turn = False  # maintenance: index and model pass alternate
+        # The learner has no unsubscribe: this listener stays on the QFunction for its life;
+        # it holds the strategy weakly and is a no-op once the planner is closed or dropped.
         planner.q.subscribe(_listener(weakref.ref(self)))
 
     # ------------------------------------------------------------------ queue
@@ -146,27 +180,70 @@ class PrioritizedSweeping(Strategy):
         self.push(u, tot)
 
     def on_observe(self, s, a, r, s2, terminal):
+        """A model update above model_change_tol is remembered (summed with others not yet
+        swept); the pass over the instances is deferred work (maintenance)."""
         p = self.p
         upd = p.model.last_update
         if upd is None or upd.relative_change < p.cfg.model_change_tol:
             return
-        mem = p.q.memory
+        self._model_delta = _add_change(self._model_delta, upd)
+
+    def _start_model_pass(self) -> None:
+        mem, p = self.p.q.memory, self.p
         ids = mem.alive_ids()
-        if len(ids) == 0:
-            return
-        X = mem.x[ids]
-        ds = p.q.state_dim
-        dS, dR = p.model.outcome_change(X[:, :ds], X[:, ds:])
+        delta, self._model_delta = self._model_delta, None
         vals = p.q.values_of(ids)
-        g = float(np.std(vals)) if len(vals) > 1 else 0.0
-        pr = dR + p.learner.cfg.gamma * g * np.sqrt(np.sum(dS**2, axis=1))
-        cap = min(p.cfg.model_push_cap, len(ids))
-        top = np.argpartition(-pr, cap - 1)[:cap]
-        self.push(ids[top], pr[top])
+        g = float(np.std(vals)) if len(vals) > 1 else 0.0  # coarse sensitivity of Q to s'
+        self._pass = _ModelPass(delta, ids, g)
+
+    def model_pass_step(self, batch: int | None = None) -> None:
+        """One batch of the model-change pass: priorities |delta r_i| + gamma g |delta s'_i|
+        of the next `batch` instances (all if None); the top model_push_cap of the whole pass
+        are queued when it ends."""
+        p, mp = self.p, self._pass
+        ids = mp.ids[mp.cursor :] if batch is None else mp.ids[mp.cursor : mp.cursor + batch]
+        mp.cursor += len(ids)
+        ids = ids[p.q.memory.alive[ids]]  # removed since the pass started
+        if len(ids):
+            X = p.q.memory.x[ids]
+            ds = p.q.state_dim
+            dS, dR = p.model.outcome_change(X[:, :ds], X[:, ds:], mp.delta)
+            pr = dR + p.learner.cfg.gamma * mp.g * np.sqrt(np.sum(dS**2, axis=1))
+            slots, pr = np.concatenate([mp.top_slots, ids]), np.concatenate([mp.top_pr, pr])
+            cap = min(p.cfg.model_push_cap, len(slots))
+            top = np.argpartition(-pr, cap - 1)[:cap]
+            mp.top_slots, mp.top_pr = slots[top], pr[top]
+        if mp.cursor >= len(mp.ids):
+            self._pass = None
+            self.model_passes += 1
+            self.push(mp.top_slots, mp.top_pr)
+
+    def maintenance(self):
+        """Deferred work, one budgeted piece at a time: the model-change pass (in batches)
+        and the successor-index refresh (one shard at a time), taking turns so that a model
+        changing at every step cannot starve the index."""
+        self._turn = not self._turn
+        if self._turn:
+            index = super().maintenance()
+            if index is not None:
+                return index
+        if self._pass is None and self._model_delta is not None:
+            self._start_model_pass()
+        if self._pass is not None:
+            return ("model_pass", lambda: self.model_pass_step(self.p.cfg.maintenance_batch))
+        return super().maintenance()
+
+    def finish_maintenance(self) -> None:
+        """All deferred work at once (update-count mode: deterministic, as one pass)."""
+        if self._pass is not None:
+            self.model_pass_step(None)
+        if self._model_delta is not None:
+            self._start_model_pass()
+            self.model_pass_step(None)
+        super().finish_maintenance()
 
     # ------------------------------------------------------------------ strategy
     def begin_slice(self) -> None:
-        self.p.successors.refresh()
         self.sweep_value_changes()
 
     def next_pair(self):
@@ -181,3 +258,4 @@ class PrioritizedSweeping(Strategy):
     def close(self) -> None:
         self.closed = True
         self._changed = []
+        self._model_delta = self._pass = None
