@@ -324,14 +324,19 @@ def make_nodes(args) -> list:
     controller = IBRLControllerNode()
     if not args.planner:
         return [controller]
-    from ibrl_controller.planner_node import make_planner_node
-
     # One executor, one thread: planning slices run between control steps, never during a
     # learner update, so the instance memory needs no lock (docs/planning.md).
+    from rclpy.parameter import Parameter
+
+    from ibrl_controller.planner_node import make_planner_node
+
     action_names = ["steering"] + (
         ["acceleration"] if controller.config.throttle == "learned" else []
     )
-    return [controller, make_planner_node(controller.core.learner, action_names=action_names)]
+    # the planner's model is over the controller's state features, whatever they are
+    features = Parameter("features", value=list(controller.config.features))
+    return [controller, make_planner_node(controller.core.learner, action_names=action_names,
+                                          parameter_overrides=[features])]  # fmt: skip
 
 
 def _on_exit(nodes) -> None:
