@@ -1,7 +1,9 @@
 """The learned Q function in Rerun, updated during training (run inside the controller, which
 holds the learner): the instance memory as a point cloud coloured by Q in (lateral offset,
 heading error, action) and the greedy policy and max Q over the (lateral offset, heading
-error) slice with the other features at zero (a straight road, on the centreline)."""
+error) slice with the other features at zero (a straight road, on the centreline). With a
+one-feature state the slice is (feature, action) instead: Q(s, a) itself, and the greedy
+action of each s."""
 
 from __future__ import annotations
 
@@ -35,8 +37,8 @@ class QViews:
             axes = (*self.axes, d) if len(self.axes) == 2 else (0, d)
             self.viz.log_q_memory(inst.x, inst.q, self.axis_names, axes=axes, sim_time=t,
                                   trial=header_source.trial)  # fmt: skip
+        fixed = np.zeros(q.state_dim)
         if len(self.axes) == 2:
-            fixed = np.zeros(q.state_dim)
 
             def greedy(states):
                 values, actions = q.greedy(states)
@@ -44,6 +46,16 @@ class QViews:
 
             self.viz.log_policy_slice(greedy, self.axes, self.ranges, fixed, sim_time=t,
                                       trial=header_source.trial,
+                                      resolution=self.resolution)  # fmt: skip
+        elif q.state_dim == 1 and q.action_dim == 1:
+
+            def q_surface(points):  # rows (s, a): Q(s, a), and the greedy action at s
+                _, actions = q.greedy(points[:, :1])
+                return actions, q.predict(points)
+
+            lo, hi = float(q.action_low[0]), float(q.action_high[0])
+            self.viz.log_policy_slice(q_surface, (0, 1), [self.ranges[0], (lo, hi)],
+                                      np.zeros(2), sim_time=t, trial=header_source.trial,
                                       resolution=self.resolution)  # fmt: skip
         self.viz.flush()
 
