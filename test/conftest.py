@@ -70,3 +70,13 @@ def spin_until(executor):
         return ros_harness.spin_until(executor, predicate, timeout)
 
     return _spin
+
+
+@pytest.fixture(scope="module")
+def rerun_home(tmp_path_factory):
+    """Keep the Rerun SDK's analytics/config files out of $HOME (use with usefixtures)."""
+    home = tmp_path_factory.mktemp("rerun_home")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_CONFIG_HOME", str(home / "config"))
+        mp.setenv("XDG_DATA_HOME", str(home / "data"))
+        yield home

@@ -21,14 +21,7 @@ from ibrl_controller.viz.synthetic import synthesize_drive, write_bag
 SCALARS = "Scalars:scalars"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _rerun_home(tmp_path_factory):
-    """Keep rerun's analytics/config files out of $HOME."""
-    home = tmp_path_factory.mktemp("rerun_home")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("XDG_CONFIG_HOME", str(home / "config"))
-        mp.setenv("XDG_DATA_HOME", str(home / "data"))
-        yield
+pytestmark = pytest.mark.usefixtures("rerun_home")
 
 
 @pytest.fixture(scope="module")

@@ -9,14 +9,7 @@ from ibrl_controller.viz import drive, qviz
 from ibrl_controller.viz.rrdread import read_rrd
 from ibrl_controller.viz.synthetic import Q_FEATURES, synthetic_greedy, synthetic_memory
 
-
-@pytest.fixture(scope="module", autouse=True)
-def _rerun_home(tmp_path_factory):
-    home = tmp_path_factory.mktemp("rerun_home")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("XDG_CONFIG_HOME", str(home / "config"))
-        mp.setenv("XDG_DATA_HOME", str(home / "data"))
-        yield
+pytestmark = pytest.mark.usefixtures("rerun_home")
 
 
 def record(path, fn):
