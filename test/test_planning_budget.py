@@ -182,7 +182,9 @@ def test_time_budget_on_the_real_clock_with_a_large_memory():
     import time
 
     times = []
-    for _ in range(30):
+    # at least 30 slices, and on until a whole refresh has completed piece by piece (how many
+    # slices that takes depends on the machine's speed, not on the property checked)
+    while len(times) < 30 or (planner.successors.rebuilds < 1 and len(times) < 600):
         t0 = time.perf_counter()
         observe(planner, rng)
         planner.plan()
