@@ -16,7 +16,9 @@ from ibrl_controller.learner import IBRLLearner, LearnerConfig
 def brute(q, zq, k, radius):
     alive = q.memory.alive_ids()
     diff = zq[:, None, :] - q.memory.z[alive][None]
-    d2 = np.einsum("mkd,mkd->mk", diff, diff)
+    d2 = np.zeros(diff.shape[:2])
+    for j in range(diff.shape[2]):  # summed in coordinate order, the learner's definition
+        d2 += diff[..., j] * diff[..., j]
     out = []
     for row in d2:
         sel = np.flatnonzero(row <= radius * radius)

@@ -21,7 +21,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .neighbours import _finish
+from ._jit import njit
+from .neighbours import finish_one
 
 if TYPE_CHECKING:
     from .qfunction import QFunction
@@ -82,7 +83,7 @@ class BeamSearch:
         z = cand.zs + cand.la @ self.to_unit(action)
         if not cand.complete:
             return q.index.query(z[None], cfg.k_neighbours, cfg.tau_k)
-        return _finish(z[None], cand.ids[None], q.memory.z, cfg.k_neighbours, cfg.tau_k)
+        return finish_one(z, cand.ids, q.memory.z, cfg.k_neighbours, cfg.tau_k)
 
     def refresh(self, cand: Candidates, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours of x = (s, a) (s the candidates' state) after instances were
@@ -98,7 +99,7 @@ class BeamSearch:
         if len(new):
             ids = np.concatenate([ids, new])
         z = cand.zs + cand.la @ self.to_unit(x[q.state_dim :])
-        return _finish(z[None], ids[None], mem.z, cfg.k_neighbours, cfg.tau_k)
+        return finish_one(z, ids, mem.z, cfg.k_neighbours, cfg.tau_k)
 
     # ---------------------------------------------------------------- search
     def argsup(
@@ -123,6 +124,24 @@ class BeamSearch:
         if cand is None:
             cand = self.candidates(state)
         if len(cand.ids) == 0:  # empty neighbourhood: Q = Q0 everywhere, a tie
+            return self.from_unit(pref)
+        values = self.q.values_of(cand.ids, table)
+        ua = _argsup_kernel(
+            cand.zs - cand.zc, cand.la, values, self.grid, pref, cfg.n_beams, cfg.beam_iters,
+            cfg.beam_resolution, cfg.tie_tolerance, cfg.tau_k**2, cfg.k_neighbours,
+            cfg.prior_weight, cfg.prior_q, self.h0, _FRACTIONS,
+        )  # fmt: skip
+        return self.from_unit(ua)
+
+    def argsup_reference(self, state, table=None, previous=None, cand=None) -> np.ndarray:
+        """argsup in plain numpy (_BeamEvaluator): the reference the kernel is tested against."""
+        cfg = self.q.cfg
+        pref = np.zeros(self.q.action_dim)
+        if cfg.tie_preference == "previous" and previous is not None:
+            pref = self.to_unit(np.asarray(previous, float))
+        if cand is None:
+            cand = self.candidates(state)
+        if len(cand.ids) == 0:
             return self.from_unit(pref)
         ev = _BeamEvaluator(cand, self.q.values_of(cand.ids, table), cfg)
         grid = np.vstack([pref[None], self.grid])
@@ -209,3 +228,146 @@ class _BeamEvaluator:
         if empty.any():
             qv[empty], lin[empty] = self.q0, 0.0
         return qv, lin
+
+
+# ---------------------------------------------------------------- compiled kernels (numba)
+# The same arithmetic as _BeamEvaluator / argsup_reference, per row instead of per matrix:
+# results equal the reference up to floating-point summation order.
+
+
+@njit
+def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, grad):
+    """Q(s, a) at one unit action ``ua``; writes dQ/da into ``grad``. rel_a = A_c,
+    b2 = 2 B_c (da, C), m = M (see _BeamEvaluator): d2_c = A_c + 2 a.B_c + a^T M a,
+    w_c = exp(-d2_c) over the k nearest within tau_k (kernel.py),
+    dQ/da = -2 [sum_c w_c Q_c B_c - Q sum_c w_c B_c + (sum_c w_c Q_c - Q sum_c w_c) M a] / W."""
+    da, nc = b2.shape
+    uam = np.zeros(da)
+    for i in range(da):
+        for j in range(da):
+            uam[j] += ua[i] * m[i, j]
+    quad = 0.0
+    for i in range(da):
+        quad += uam[i] * ua[i]
+    n_in = 0
+    for c in range(nc):
+        d = 0.0
+        for i in range(da):
+            d += ua[i] * b2[i, c]
+        d += rel_a[c]
+        d += quad
+        buf[c] = d
+        if d <= tau2:
+            n_in += 1
+    cut = tau2
+    if nc > k and n_in > k:  # the k nearest only (ties at the k-th included, as np.partition)
+        cut = min(tau2, np.partition(buf[:nc], k - 1)[k - 1])
+    s0 = 0.0
+    s1 = 0.0
+    sb = np.zeros(da)
+    sqb = np.zeros(da)
+    for c in range(nc):
+        d = buf[c]
+        if d <= cut:
+            w = np.exp(-d)
+            s0 += w
+            s1 += w * vals[c]
+            for i in range(da):
+                bc = 0.5 * b2[i, c]
+                sb[i] += w * bc
+                sqb[i] += w * (vals[c] * bc)
+    total = s0 + w0
+    if total <= 0.0:  # no neighbour (and no prior weight): Q0, flat
+        for i in range(da):
+            grad[i] = 0.0
+        return q0
+    q = (s1 + w0 * q0) / total
+    for i in range(da):
+        grad[i] = (sqb[i] - q * sb[i] + (s1 - q * s0) * uam[i]) * (-2.0 / total)
+    return q
+
+
+@njit
+def _argsup_kernel(
+    rel, la, vals, grid, pref, n_beams, beam_iters, resolution, tie_tol, tau2, k, w0, q0, h0,
+    fractions,
+):  # fmt: skip
+    """Beam-search argsup over one state's candidate matrix (BeamSearch.argsup_reference):
+    screen pref + grid, refine the n_beams best by normalised-gradient line searches
+    (step fractions), ties to the beam nearest pref. rel = zs - z_c (C, d). Unit action."""
+    nc, dz = rel.shape
+    da = la.shape[1]
+    rel_a = np.empty(nc)
+    b2 = np.empty((da, nc))
+    for c in range(nc):
+        acc = 0.0
+        for j in range(dz):
+            acc += rel[c, j] * rel[c, j]
+        rel_a[c] = acc
+        for i in range(da):
+            acc = 0.0
+            for j in range(dz):
+                acc += rel[c, j] * la[j, i]
+            b2[i, c] = 2.0 * acc
+    m = la.T @ la
+    buf = np.empty(nc)
+    g_row = np.empty(da)
+    ng = grid.shape[0] + 1
+    pts = np.empty((ng, da))
+    qg = np.empty(ng)
+    gg = np.empty((ng, da))
+    for r in range(ng):
+        pts[r] = pref if r == 0 else grid[r - 1]
+        qg[r] = _beam_q(pts[r], rel_a, b2, m, vals, tau2, k, w0, q0, buf, g_row)
+        gg[r] = g_row
+    order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
+    nb = len(order) + 1
+    ua = np.empty((nb, da))
+    qv = np.empty(nb)
+    g = np.empty((nb, da))
+    ua[0], qv[0], g[0] = pts[0], qg[0], gg[0]
+    for b in range(1, nb):
+        ua[b], qv[b], g[b] = pts[1 + order[b - 1]], qg[1 + order[b - 1]], gg[1 + order[b - 1]]
+    h = np.full(nb, 2.0 * h0)
+    nf = len(fractions)
+    trial = np.empty(da)
+    best_u = np.empty(da)
+    best_g = np.empty(da)
+    for _ in range(beam_iters):
+        any_active = False
+        for b in range(nb):
+            if da == 1:
+                gn = abs(g[b, 0])
+            else:
+                gn = np.sqrt(np.sum(g[b] * g[b]))
+            if not (h[b] >= resolution and gn > 0):
+                continue
+            any_active = True
+            best_q = -np.inf
+            best_f = 0
+            for f in range(nf):
+                step = (h[b] / gn) * fractions[f]
+                for i in range(da):
+                    trial[i] = min(max(ua[b, i] + step * g[b, i], -1.0), 1.0)
+                qt = _beam_q(trial, rel_a, b2, m, vals, tau2, k, w0, q0, buf, g_row)
+                if qt > best_q or f == 0:  # first maximum, as argmax
+                    best_q, best_f = qt, f
+                    best_u[:] = trial
+                    best_g[:] = g_row
+            if best_q > qv[b] + tie_tol:  # flat: stay (ties, mode 1)
+                ua[b], qv[b], g[b] = best_u, best_q, best_g
+                h[b] = (2.0 * fractions[best_f]) * h[b]
+            else:
+                h[b] = h[b] / 64.0
+        if not any_active:
+            break
+    top = qv.max()
+    pick, best_d = 0, np.inf
+    for b in range(nb):
+        if qv[b] >= top - tie_tol:
+            d = 0.0
+            for i in range(da):
+                d += (ua[b, i] - pref[i]) ** 2
+            if d < best_d:
+                pick, best_d = b, d
+    return ua[pick].copy()

@@ -411,7 +411,7 @@ class QFunction:
         assert np.all(np.isfinite(mem.x[ids])) and np.all(np.isfinite(mem.q[:, ids]))
         assert np.allclose(mem.z[ids], self.to_z(mem.x[ids])), "stale z"
         assert not set(mem.free) & set(ids.tolist()), "alive slot in free list"
-        if hasattr(self.index, "tree_live"):
+        if hasattr(self.index, "tree_ids"):
             covered = set(self.index.tree_ids[self.index.tree_live].tolist())
             covered |= set(self.index.pending)
             assert covered == set(ids.tolist()), "index does not cover the alive instances"

@@ -1,0 +1,300 @@
+"""A kd-tree (Moore 1991; Section 1.4) compiled with numba, built incrementally.
+
+The tree splits a node at the median of a small strided sample along the sample's widest
+dimension, down to ``leafsize`` points per leaf. Building is a resumable state machine whose
+unit of work is one point scanned by a partition pass: ``TreeBuild.run(units)`` does exactly
+that many units, so a rebuild can be spread over many control steps with a bounded cost per
+step (neighbours.py), and the tree after W units is the same however the units were sliced
+(deterministic; a checkpoint re-runs W units). Queries are exact: the k nearest live points
+within a radius (bounded max-heap, split-plane pruning), merged with a brute-force scan of
+the points added since the snapshot ("pending").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import njit
+
+_SAMPLE = 31  # points sampled per node to choose the split dimension and value
+
+
+class TreeBuild:
+    """An in-progress build over a fixed snapshot of points (rows of ``points``)."""
+
+    def __init__(self, points: np.ndarray, leafsize: int) -> None:
+        n = len(points)
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self.leafsize = max(int(leafsize), 1)
+        self.perm = np.arange(n, dtype=np.int64)
+        size = 2 * n + 1  # splits leave both sides non-empty: at most 2n - 1 nodes
+        self.start = np.zeros(size, np.int64)
+        self.end = np.zeros(size, np.int64)
+        self.dim = np.full(size, -1, np.int64)  # -1: leaf
+        self.split = np.zeros(size, np.float64)
+        self.left = np.full(size, -1, np.int64)
+        self.depth = np.zeros(size, np.int64)
+        self.queue = np.zeros(size, np.int64)
+        # n_nodes, queue head, queue tail, node being scanned, scan index, store index, work
+        self.ctr = np.array([1, 0, 1, -1, 0, 0, 0], np.int64)
+        self.end[0] = n
+        self.done = n == 0
+
+    @property
+    def work(self) -> int:
+        return int(self.ctr[6])
+
+    @staticmethod
+    def total_work(n: int, leafsize: int) -> int:
+        """About how many units a build of n points takes (n per tree level)."""
+        levels = max(int(np.ceil(np.log2(max(n, 1) / max(leafsize, 1)))), 0) + 1
+        return n * levels
+
+    def run(self, units: float) -> bool:
+        """Do up to ``units`` more units of work (np.inf: finish); True when complete."""
+        if not self.done:
+            target = self.work + units if np.isfinite(units) else np.iinfo(np.int64).max
+            self.done = _build_run(
+                self.points, self.perm, self.start, self.end, self.dim, self.split, self.left,
+                self.depth, self.queue, self.ctr, self.leafsize, int(target),
+            )  # fmt: skip
+        return self.done
+
+    def finish(self) -> KDTree:
+        self.run(np.inf)
+        m = int(self.ctr[0])
+        return KDTree(
+            self.points[self.perm], self.perm.copy(), self.start[:m].copy(), self.end[:m].copy(),
+            self.dim[:m].copy(), self.split[:m].copy(), self.left[:m].copy(),
+            int(self.depth[:m].max()) if m else 0,
+        )  # fmt: skip
+
+
+class KDTree:
+    """A finished tree. ``points`` are in tree order; ``perm[p]`` is tree point p's row in the
+    snapshot; ``live[p]`` False marks a tombstone (skipped by queries). Node c's children are
+    left[c] and left[c] + 1; its points are positions [start[c], end[c])."""
+
+    def __init__(self, points, perm, start, end, dim, split, left, max_depth) -> None:
+        self.points, self.perm = points, perm
+        self.start, self.end, self.dim, self.split, self.left = start, end, dim, split, left
+        self.max_depth = max_depth
+        self.n = len(points)
+        self.live = np.ones(self.n, np.bool_)
+        self.slots = np.zeros(self.n, np.int64)  # slot of each tree point (set by the owner)
+
+    @classmethod
+    def build(cls, points: np.ndarray, leafsize: int) -> KDTree:
+        return TreeBuild(points, leafsize).finish()
+
+    @property
+    def nbytes(self) -> int:
+        arrays = (self.points, self.perm, self.start, self.end, self.dim, self.split, self.left)
+        return sum(a.nbytes for a in arrays) + self.live.nbytes + self.slots.nbytes
+
+    def knn(self, q, k, r2, pend_slots, pend_pts) -> tuple[np.ndarray, np.ndarray, int]:
+        """The k nearest live points within squared radius r2 of q, pending points included:
+        (slots (k,) -1 padded, d2 (k,) inf padded, nearest first; number found)."""
+        return _knn(
+            self.points, self.live, self.slots, self.start, self.end, self.dim, self.split,
+            self.left, self.max_depth, q, k, r2, pend_slots, pend_pts,
+        )  # fmt: skip
+
+
+def _empty() -> KDTree:
+    i0 = np.zeros(0, np.int64)
+    return KDTree(np.zeros((0, 1)), i0, i0, i0, i0, np.zeros(0), i0, 0)
+
+
+EMPTY = _empty()
+
+
+def knn_many(tree: KDTree | None, zq, k, r2, pend_slots, pend_pts):
+    """knn for each row of zq: (ids (m, k), d2 (m, k))."""
+    t = EMPTY if tree is None else tree
+    return _knn_many(
+        t.points, t.live, t.slots, t.start, t.end, t.dim, t.split, t.left, t.max_depth,
+        np.ascontiguousarray(zq, dtype=np.float64), k, r2, pend_slots, pend_pts,
+    )  # fmt: skip
+
+
+# ---------------------------------------------------------------- compiled kernels
+
+
+@njit
+def _build_run(pts, perm, start, end, dim, split, left, depth, queue, ctr, leafsize, target):
+    """Advance the build until ctr[6] (work) reaches target or the tree is complete."""
+    d = pts.shape[1]
+    while ctr[6] < target:
+        node = ctr[3]
+        if node < 0:  # take the next node off the queue and choose its split
+            if ctr[1] == ctr[2]:
+                return True
+            node = queue[ctr[1]]
+            ctr[1] += 1
+            s, e = start[node], end[node]
+            m = e - s
+            if m <= leafsize:
+                continue
+            ns = min(m, _SAMPLE)
+            stride = m // ns
+            best_dim, best_spread = 0, -1.0
+            for j in range(d):
+                lo, hi = np.inf, -np.inf
+                for t in range(ns):
+                    v = pts[perm[s + t * stride], j]
+                    lo, hi = min(lo, v), max(hi, v)
+                if hi - lo > best_spread:
+                    best_dim, best_spread = j, hi - lo
+            if not best_spread > 0.0:  # the sample is one point repeated: keep a big leaf
+                continue
+            vals = np.empty(ns)
+            for t in range(ns):
+                vals[t] = pts[perm[s + t * stride], best_dim]
+            vals.sort()
+            v = vals[ns // 2]
+            if v == vals[0]:  # at least one sampled point must go left (value < split)
+                t = ns // 2
+                while vals[t] == vals[0]:
+                    t += 1
+                v = vals[t]
+            dim[node], split[node] = best_dim, v
+            ctr[3], ctr[4], ctr[5] = node, s, s
+        # one partition pass over [start, end): points with x[dim] < split to the front
+        e = end[node]
+        j, v = dim[node], split[node]
+        i, store = ctr[4], ctr[5]
+        stop = min(e, i + (target - ctr[6]))
+        for i in range(ctr[4], stop):
+            p = perm[i]
+            if pts[p, j] < v:
+                perm[i] = perm[store]
+                perm[store] = p
+                store += 1
+        ctr[6] += stop - ctr[4]
+        ctr[4], ctr[5] = stop, store
+        if stop == e:  # node split: queue both children (non-empty by the choice of split)
+            c = ctr[0]
+            ctr[0] += 2
+            left[node] = c
+            start[c], end[c], start[c + 1], end[c + 1] = start[node], store, store, e
+            depth[c] = depth[c + 1] = depth[node] + 1
+            queue[ctr[2]], queue[ctr[2] + 1] = c, c + 1
+            ctr[2] += 2
+            ctr[3] = -1
+    return ctr[3] < 0 and ctr[1] == ctr[2]
+
+
+@njit
+def sqdist(a, b):
+    """|a - b|^2, summed in coordinate order (every exact distance in the learner)."""
+    acc = 0.0
+    for j in range(a.shape[0]):
+        t = a[j] - b[j]
+        acc += t * t
+    return acc
+
+
+@njit
+def heap_push(hd, hs, cnt, k, d, s):
+    """Bounded max-heap of the k smallest d (hd[0] the largest kept); returns the count."""
+    if cnt < k:
+        i = cnt
+        cnt += 1
+        while i > 0:
+            par = (i - 1) // 2
+            if hd[par] >= d:
+                break
+            hd[i], hs[i] = hd[par], hs[par]
+            i = par
+        hd[i], hs[i] = d, s
+        return cnt
+    if d >= hd[0]:
+        return cnt
+    i = 0
+    while True:
+        c = 2 * i + 1
+        if c >= k:
+            break
+        if c + 1 < k and hd[c + 1] > hd[c]:
+            c += 1
+        if hd[c] <= d:
+            break
+        hd[i], hs[i] = hd[c], hs[c]
+        i = c
+    hd[i], hs[i] = d, s
+    return cnt
+
+
+@njit
+def _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2, pend_slots,
+              pend_pts, hd, hs):  # fmt: skip
+    cnt = 0
+    for t in range(len(pend_slots)):  # the pending scan first: it tightens the bound early
+        d = sqdist(q, pend_pts[t])
+        if d <= r2:
+            cnt = heap_push(hd, hs, cnt, k, d, pend_slots[t])
+    if len(pts) == 0:
+        return cnt
+    stack = np.empty(max_depth + 2, np.int64)
+    lbs = np.empty(max_depth + 2)
+    stack[0], lbs[0] = 0, 0.0
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        node, lb = stack[sp], lbs[sp]
+        bound = r2 if cnt < k else min(r2, hd[0])
+        if lb > bound:
+            continue
+        j = dim[node]
+        if j < 0:  # leaf: exact distances to its live points
+            for p in range(start[node], end[node]):
+                if live[p]:
+                    d = sqdist(q, pts[p])
+                    if d <= r2:
+                        cnt = heap_push(hd, hs, cnt, k, d, slots[p])
+            continue
+        off = q[j] - split[node]
+        near, far = (left[node], left[node] + 1) if off < 0.0 else (left[node] + 1, left[node])
+        stack[sp], lbs[sp] = far, max(lb, off * off)  # the far side lies beyond the plane
+        stack[sp + 1], lbs[sp + 1] = near, lb
+        sp += 2
+    return cnt
+
+
+@njit
+def sorted_out(hd, hs, cnt, k, ids_out, d2_out):
+    order = np.argsort(hd[:cnt], kind="mergesort")
+    for t in range(k):
+        if t < cnt:
+            ids_out[t], d2_out[t] = hs[order[t]], hd[order[t]]
+        else:
+            ids_out[t], d2_out[t] = -1, np.inf
+
+
+@njit
+def _knn(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2, pend_slots,
+         pend_pts):  # fmt: skip
+    hd = np.empty(k)
+    hs = np.empty(k, np.int64)
+    cnt = _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2,
+                    pend_slots, pend_pts, hd, hs)  # fmt: skip
+    ids = np.empty(k, np.int64)
+    d2 = np.empty(k)
+    sorted_out(hd, hs, cnt, k, ids, d2)
+    return ids, d2, cnt
+
+
+@njit
+def _knn_many(pts, live, slots, start, end, dim, split, left, max_depth, zq, k, r2, pend_slots,
+              pend_pts):  # fmt: skip
+    m = zq.shape[0]
+    ids = np.empty((m, k), np.int64)
+    d2 = np.empty((m, k))
+    hd = np.empty(k)
+    hs = np.empty(k, np.int64)
+    for r in range(m):
+        cnt = _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, zq[r], k, r2,
+                        pend_slots, pend_pts, hd, hs)  # fmt: skip
+        sorted_out(hd, hs, cnt, k, ids[r], d2[r])
+    return ids, d2
