@@ -69,16 +69,10 @@ def run(learner: IBRLLearner, steps: int, warmup: int, rng: np.random.Generator)
 
 
 def memory_per_instance(learner: IBRLLearner) -> float:
-    """Bytes per instance: memory arrays + the kd-tree's copy of the points and its indices."""
+    """Bytes per instance: memory arrays + the index (both kd-trees, their snapshot, the
+    slot maps and a rebuild in progress, if any)."""
     mem = learner.q.memory
-    b = mem.nbytes_per_instance() * mem.capacity
-    idx = learner.q.index
-    for tree in (getattr(idx, "tree", None), getattr(idx, "tree_y", None)):
-        if tree is not None:  # points, index permutation, ~2n/leafsize nodes of ~ 64 B
-            b += tree.data.nbytes + tree.indices.nbytes + 2 * tree.n / idx.leafsize * 64
-    if hasattr(idx, "tree_ids"):
-        b += idx.tree_ids.nbytes + idx.tree_live.nbytes + idx.tree_lookup.nbytes
-        b += idx.slot_tree_pos.nbytes
+    b = mem.nbytes_per_instance() * mem.capacity + getattr(learner.q.index, "nbytes", 0)
     return b / mem.count
 
 

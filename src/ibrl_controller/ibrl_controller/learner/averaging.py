@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._jit import njit
 from .kernel import regress
 
 if TYPE_CHECKING:
@@ -54,10 +55,7 @@ class SizeBound:
         if self.policy != "average":
             return
         mem = self.q.memory
-        slots = slots[slots >= 0]
-        new = np.unique(slots[mem.alive[slots] & ~mem.dirty[slots]])
-        mem.dirty[new] = True
-        self.dirty_queue.extend(new.tolist())
+        self.dirty_queue.extend(_mark_dirty(slots, mem.alive, mem.dirty).tolist())
 
     # ------------------------------------------------------------------ per step
     def maintain(self) -> None:
@@ -88,16 +86,27 @@ class SizeBound:
         return n
 
     # ------------------------------------------------------------------ scores
-    def scores(self, slots: np.ndarray) -> np.ndarray:
-        """Score of each slot (vectorised over the batch)."""
+    def _local_sets(self, slots: np.ndarray):
+        """The K neighbours of each slot (itself excluded) and the values involved."""
         q, mem = self.q, self.q.memory
-        k = q.cfg.k_neighbours
-        ids, d2 = q.index.query(mem.z[slots], k + 1, q.cfg.tau_k)
+        ids, d2 = q.index.query(mem.z[slots], q.cfg.k_neighbours + 1, q.cfg.tau_k)
         self_hit = ids == slots[:, None]
         ids = np.where(self_hit, -1, ids)
         d2 = np.where(self_hit, np.inf, d2)
-        v = q.mean_values(ids)
-        vi = q.mean_values(slots)
+        return ids, d2, q.mean_values(ids), q.mean_values(slots)
+
+    def scores(self, slots: np.ndarray) -> np.ndarray:
+        """Score of each slot (one neighbour query for the batch, then a compiled kernel)."""
+        cfg = self.q.cfg
+        ids, d2, v, vi = self._local_sets(slots)
+        return _scores_kernel(
+            slots, ids, d2, v, vi, self.q.memory.z, cfg.tau_k**2, cfg.prior_weight, cfg.prior_q
+        )
+
+    def scores_reference(self, slots: np.ndarray) -> np.ndarray:
+        """The scores in plain numpy (vectorised over the batch): the kernel's reference."""
+        q, mem = self.q, self.q.memory
+        ids, d2, v, vi = self._local_sets(slots)
         q_minus, _ = regress(d2, v, q.cfg.prior_q, q.cfg.prior_weight)
         term1 = np.abs(vi - q_minus)
         # local set: i (column 0) and its neighbours; pairwise weights among them
@@ -220,3 +229,86 @@ class SizeBound:
         self.dirty_queue = deque(int(v) for v in s["dirty_queue"])
         self.fifo = deque((int(a), int(b)) for a, b in np.asarray(s["fifo"]))
         self.merges, self.removals = int(s["merges"]), int(s["removals"])
+
+
+# ---------------------------------------------------------------- compiled kernels (numba)
+
+
+@njit
+def _mark_dirty(slots, alive, dirty):
+    """Flag the alive, clean slots (>= 0) dirty; returns them sorted, once each."""
+    out = np.empty(len(slots), np.int64)
+    n = 0
+    for s in slots:
+        if s >= 0 and alive[s] and not dirty[s]:
+            dirty[s] = True
+            out[n] = s
+            n += 1
+    return np.sort(out[:n])
+
+
+@njit
+def _scores_kernel(slots, ids, d2, v, vi, z, tau2, w0, q0):
+    """score_i = |Q_i - Q^{-i}(x_i)| + (1/K) sum_j w_ji |Q_i - Q(x_j)| / (W_j - w_ji) per row
+    (SizeBound.scores_reference, the same arithmetic row by row). Q(x_j) and W_j over the
+    local set {i} + N(i); pairwise weights from |z_a|^2 + |z_b|^2 - 2 z_a . z_b."""
+    m, k = ids.shape
+    dz = z.shape[1]
+    out = np.empty(m)
+    loc = np.empty(k + 1, np.int64)
+    vl = np.empty(k + 1)
+    sq = np.empty(k + 1)
+    w = np.empty((k + 1, k + 1))
+    for r in range(m):
+        # Q^{-i}(x_i): kernel regression over i's neighbours (kernel.regress)
+        total = w0
+        wrow = np.empty(k)
+        for c in range(k):
+            wrow[c] = np.exp(-d2[r, c])
+            total += wrow[c]
+        safe = 1.0 if total <= 0.0 else total
+        qm = 0.0
+        for c in range(k):
+            if wrow[c] > 0.0:
+                qm += (wrow[c] / safe) * v[r, c]
+        qm += (w0 / safe) * q0
+        if total <= 0.0:
+            qm = q0
+        term1 = abs(vi[r] - qm)
+        loc[0], vl[0] = slots[r], vi[r]
+        for c in range(k):
+            loc[c + 1] = ids[r, c]
+            vl[c + 1] = v[r, c] if ids[r, c] >= 0 else 0.0
+        for a in range(k + 1):
+            acc = 0.0
+            if loc[a] >= 0:
+                for j in range(dz):
+                    acc += z[loc[a], j] * z[loc[a], j]
+            sq[a] = acc
+        for a in range(k + 1):
+            for b in range(k + 1):
+                if loc[a] < 0 or loc[b] < 0:
+                    w[a, b] = 0.0
+                    continue
+                dot = 0.0
+                for j in range(dz):
+                    dot += z[loc[a], j] * z[loc[b], j]
+                dd = sq[a] + sq[b] - 2.0 * dot
+                w[a, b] = np.exp(-max(dd, 0.0)) if dd <= tau2 else 0.0
+        term2 = 0.0
+        kcount = 0
+        for a in range(1, k + 1):
+            if loc[a] < 0:
+                continue
+            kcount += 1
+            wt = w0
+            wv = 0.0
+            for b in range(k + 1):
+                wt += w[a, b]
+                wv += w[a, b] * vl[b]
+            if not wt > 0.0:
+                wt = 1.0
+            qj = (wv + w0 * q0) / wt
+            term2 += w[a, 0] * abs(vi[r] - qj) / (wt - w[a, 0])
+        out[r] = term1 + term2 / max(kcount, 1)
+    return out

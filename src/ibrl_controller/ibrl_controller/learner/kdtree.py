@@ -24,21 +24,24 @@ class TreeBuild:
 
     def __init__(self, points: np.ndarray, leafsize: int) -> None:
         n = len(points)
-        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        # the points are permuted in place (sequential scans); perm[p] = snapshot row
+        self.points = np.array(points, dtype=np.float64, order="C", copy=True)
         self.leafsize = max(int(leafsize), 1)
         self.perm = np.arange(n, dtype=np.int64)
         size = 2 * n + 1  # splits leave both sides non-empty: at most 2n - 1 nodes
-        self.start = np.zeros(size, np.int64)
-        self.end = np.zeros(size, np.int64)
-        self.dim = np.full(size, -1, np.int64)  # -1: leaf
+        self.nodes = np.zeros((size, 5), np.int64)  # start, end, dim (-1: leaf), left, depth
+        self.nodes[:, 2] = -1
         self.split = np.zeros(size, np.float64)
-        self.left = np.full(size, -1, np.int64)
-        self.depth = np.zeros(size, np.int64)
         self.queue = np.zeros(size, np.int64)
         # n_nodes, queue head, queue tail, node being scanned, scan index, store index, work
         self.ctr = np.array([1, 0, 1, -1, 0, 0, 0], np.int64)
-        self.end[0] = n
+        self.nodes[0, 1] = n
         self.done = n == 0
+
+    @property
+    def nbytes(self) -> int:
+        arrays = (self.points, self.perm, self.nodes, self.split, self.queue)
+        return sum(a.nbytes for a in arrays)
 
     @property
     def work(self) -> int:
@@ -55,55 +58,56 @@ class TreeBuild:
         if not self.done:
             target = self.work + units if np.isfinite(units) else np.iinfo(np.int64).max
             self.done = _build_run(
-                self.points, self.perm, self.start, self.end, self.dim, self.split, self.left,
-                self.depth, self.queue, self.ctr, self.leafsize, int(target),
+                self.points, self.perm, self.nodes, self.split, self.queue, self.ctr,
+                self.leafsize, int(target),
             )  # fmt: skip
         return self.done
 
     def finish(self) -> KDTree:
         self.run(np.inf)
         m = int(self.ctr[0])
-        return KDTree(
-            self.points[self.perm], self.perm.copy(), self.start[:m].copy(), self.end[:m].copy(),
-            self.dim[:m].copy(), self.split[:m].copy(), self.left[:m].copy(),
-            int(self.depth[:m].max()) if m else 0,
-        )  # fmt: skip
+        return KDTree(self.points, self.perm, self.nodes[:m, :4].copy(), self.split[:m].copy(),
+                      int(self.nodes[:m, 4].max()) if m else 0)  # fmt: skip
 
 
 class KDTree:
     """A finished tree. ``points`` are in tree order; ``perm[p]`` is tree point p's row in the
-    snapshot; ``live[p]`` False marks a tombstone (skipped by queries). Node c's children are
-    left[c] and left[c] + 1; its points are positions [start[c], end[c])."""
+    snapshot; ``slots[p]`` its instance slot, -1 for a tombstone (skipped by queries). Node c
+    has points [start, end) = nodes[c, :2], split dimension nodes[c, 2] (-1: leaf) at value
+    split[c], children nodes[c, 3] (below the split) and nodes[c, 3] + 1."""
 
-    def __init__(self, points, perm, start, end, dim, split, left, max_depth) -> None:
-        self.points, self.perm = points, perm
-        self.start, self.end, self.dim, self.split, self.left = start, end, dim, split, left
+    def __init__(self, points, perm, nodes, split, max_depth) -> None:
+        self.points, self.perm, self.nodes, self.split = points, perm, nodes, split
         self.max_depth = max_depth
         self.n = len(points)
-        self.live = np.ones(self.n, np.bool_)
-        self.slots = np.zeros(self.n, np.int64)  # slot of each tree point (set by the owner)
+        self.slots = np.full(self.n, -1, np.int64)
 
     @classmethod
     def build(cls, points: np.ndarray, leafsize: int) -> KDTree:
         return TreeBuild(points, leafsize).finish()
 
+    def set_slots(self, ids: np.ndarray, live: np.ndarray) -> None:
+        """Slots of the snapshot rows (ids) and which rows are still alive (live)."""
+        self.slots = np.where(live[self.perm], ids[self.perm], -1)
+
+    @property
+    def live(self) -> np.ndarray:
+        return self.slots >= 0
+
     @property
     def nbytes(self) -> int:
-        arrays = (self.points, self.perm, self.start, self.end, self.dim, self.split, self.left)
-        return sum(a.nbytes for a in arrays) + self.live.nbytes + self.slots.nbytes
+        return sum(a.nbytes for a in (self.points, self.perm, self.nodes, self.split, self.slots))
 
     def knn(self, q, k, r2, pend_slots, pend_pts) -> tuple[np.ndarray, np.ndarray, int]:
         """The k nearest live points within squared radius r2 of q, pending points included:
         (slots (k,) -1 padded, d2 (k,) inf padded, nearest first; number found)."""
-        return _knn(
-            self.points, self.live, self.slots, self.start, self.end, self.dim, self.split,
-            self.left, self.max_depth, q, k, r2, pend_slots, pend_pts,
-        )  # fmt: skip
+        return _knn(self.points, self.slots, self.nodes, self.split, self.max_depth, q, k, r2,
+                    pend_slots, pend_pts)  # fmt: skip
 
 
 def _empty() -> KDTree:
     i0 = np.zeros(0, np.int64)
-    return KDTree(np.zeros((0, 1)), i0, i0, i0, i0, np.zeros(0), i0, 0)
+    return KDTree(np.zeros((0, 1)), i0, np.zeros((0, 4), np.int64), np.zeros(0), 0)
 
 
 EMPTY = _empty()
@@ -112,17 +116,16 @@ EMPTY = _empty()
 def knn_many(tree: KDTree | None, zq, k, r2, pend_slots, pend_pts):
     """knn for each row of zq: (ids (m, k), d2 (m, k))."""
     t = EMPTY if tree is None else tree
-    return _knn_many(
-        t.points, t.live, t.slots, t.start, t.end, t.dim, t.split, t.left, t.max_depth,
-        np.ascontiguousarray(zq, dtype=np.float64), k, r2, pend_slots, pend_pts,
-    )  # fmt: skip
+    zq = np.ascontiguousarray(zq, dtype=np.float64)
+    return _knn_many(t.points, t.slots, t.nodes, t.split, t.max_depth, zq, k, r2, pend_slots,
+                     pend_pts)  # fmt: skip
 
 
 # ---------------------------------------------------------------- compiled kernels
 
 
 @njit
-def _build_run(pts, perm, start, end, dim, split, left, depth, queue, ctr, leafsize, target):
+def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target):
     """Advance the build until ctr[6] (work) reaches target or the tree is complete."""
     d = pts.shape[1]
     while ctr[6] < target:
@@ -132,7 +135,7 @@ def _build_run(pts, perm, start, end, dim, split, left, depth, queue, ctr, leafs
                 return True
             node = queue[ctr[1]]
             ctr[1] += 1
-            s, e = start[node], end[node]
+            s, e = nodes[node, 0], nodes[node, 1]
             m = e - s
             if m <= leafsize:
                 continue
@@ -142,7 +145,7 @@ def _build_run(pts, perm, start, end, dim, split, left, depth, queue, ctr, leafs
             for j in range(d):
                 lo, hi = np.inf, -np.inf
                 for t in range(ns):
-                    v = pts[perm[s + t * stride], j]
+                    v = pts[s + t * stride, j]
                     lo, hi = min(lo, v), max(hi, v)
                 if hi - lo > best_spread:
                     best_dim, best_spread = j, hi - lo
@@ -150,7 +153,7 @@ def _build_run(pts, perm, start, end, dim, split, left, depth, queue, ctr, leafs
                 continue
             vals = np.empty(ns)
             for t in range(ns):
-                vals[t] = pts[perm[s + t * stride], best_dim]
+                vals[t] = pts[s + t * stride, best_dim]
             vals.sort()
             v = vals[ns // 2]
             if v == vals[0]:  # at least one sampled point must go left (value < split)
@@ -158,27 +161,29 @@ def _build_run(pts, perm, start, end, dim, split, left, depth, queue, ctr, leafs
                 while vals[t] == vals[0]:
                     t += 1
                 v = vals[t]
-            dim[node], split[node] = best_dim, v
+            nodes[node, 2], split[node] = best_dim, v
             ctr[3], ctr[4], ctr[5] = node, s, s
         # one partition pass over [start, end): points with x[dim] < split to the front
-        e = end[node]
-        j, v = dim[node], split[node]
-        i, store = ctr[4], ctr[5]
-        stop = min(e, i + (target - ctr[6]))
+        e = nodes[node, 1]
+        j, v = nodes[node, 2], split[node]
+        store = ctr[5]
+        stop = min(e, ctr[4] + (target - ctr[6]))
         for i in range(ctr[4], stop):
-            p = perm[i]
-            if pts[p, j] < v:
-                perm[i] = perm[store]
-                perm[store] = p
+            if pts[i, j] < v:
+                if i != store:
+                    for c in range(d):
+                        pts[i, c], pts[store, c] = pts[store, c], pts[i, c]
+                    perm[i], perm[store] = perm[store], perm[i]
                 store += 1
         ctr[6] += stop - ctr[4]
         ctr[4], ctr[5] = stop, store
         if stop == e:  # node split: queue both children (non-empty by the choice of split)
             c = ctr[0]
             ctr[0] += 2
-            left[node] = c
-            start[c], end[c], start[c + 1], end[c + 1] = start[node], store, store, e
-            depth[c] = depth[c + 1] = depth[node] + 1
+            nodes[node, 3] = c
+            nodes[c, 0], nodes[c, 1] = nodes[node, 0], store
+            nodes[c + 1, 0], nodes[c + 1, 1] = store, e
+            nodes[c, 4] = nodes[c + 1, 4] = nodes[node, 4] + 1
             queue[ctr[2]], queue[ctr[2] + 1] = c, c + 1
             ctr[2] += 2
             ctr[3] = -1
@@ -227,8 +232,7 @@ def heap_push(hd, hs, cnt, k, d, s):
 
 
 @njit
-def _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2, pend_slots,
-              pend_pts, hd, hs):  # fmt: skip
+def _knn_into(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts, hd, hs):
     cnt = 0
     for t in range(len(pend_slots)):  # the pending scan first: it tightens the bound early
         d = sqdist(q, pend_pts[t])
@@ -236,28 +240,38 @@ def _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r
             cnt = heap_push(hd, hs, cnt, k, d, pend_slots[t])
     if len(pts) == 0:
         return cnt
+    # depth-first, near side first; each stack entry carries its cell's per-dimension offsets
+    # from q, so lb = sum of squared offsets is a lower bound on any distance inside the cell
+    # (Arya & Mount's incremental distance)
+    d = q.shape[0]
     stack = np.empty(max_depth + 2, np.int64)
     lbs = np.empty(max_depth + 2)
+    offs = np.zeros((max_depth + 2, d))
     stack[0], lbs[0] = 0, 0.0
     sp = 1
     while sp > 0:
         sp -= 1
         node, lb = stack[sp], lbs[sp]
         bound = r2 if cnt < k else min(r2, hd[0])
-        if lb > bound:
+        if lb > bound * (1.0 + 1e-9):  # slack: lb's rounding never prunes a point at bound
             continue
-        j = dim[node]
+        j = nodes[node, 2]
         if j < 0:  # leaf: exact distances to its live points
-            for p in range(start[node], end[node]):
-                if live[p]:
-                    d = sqdist(q, pts[p])
-                    if d <= r2:
-                        cnt = heap_push(hd, hs, cnt, k, d, slots[p])
+            for p in range(nodes[node, 0], nodes[node, 1]):
+                if slots[p] >= 0:
+                    dd = sqdist(q, pts[p])
+                    if dd <= r2:
+                        cnt = heap_push(hd, hs, cnt, k, dd, slots[p])
             continue
         off = q[j] - split[node]
-        near, far = (left[node], left[node] + 1) if off < 0.0 else (left[node] + 1, left[node])
-        stack[sp], lbs[sp] = far, max(lb, off * off)  # the far side lies beyond the plane
-        stack[sp + 1], lbs[sp + 1] = near, lb
+        lo = nodes[node, 3]
+        near, far = (lo, lo + 1) if off < 0.0 else (lo + 1, lo)
+        old = offs[sp, j]
+        far_lb = lb - old * old + off * off  # the far cell lies beyond the split plane
+        offs[sp + 1] = offs[sp]
+        stack[sp], lbs[sp] = far, far_lb
+        offs[sp, j] = off
+        stack[sp + 1], lbs[sp + 1] = near, lb  # offs[sp + 1] = the parent's offsets
         sp += 2
     return cnt
 
@@ -273,12 +287,10 @@ def sorted_out(hd, hs, cnt, k, ids_out, d2_out):
 
 
 @njit
-def _knn(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2, pend_slots,
-         pend_pts):  # fmt: skip
+def _knn(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts):
     hd = np.empty(k)
     hs = np.empty(k, np.int64)
-    cnt = _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2,
-                    pend_slots, pend_pts, hd, hs)  # fmt: skip
+    cnt = _knn_into(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts, hd, hs)
     ids = np.empty(k, np.int64)
     d2 = np.empty(k)
     sorted_out(hd, hs, cnt, k, ids, d2)
@@ -286,15 +298,15 @@ def _knn(pts, live, slots, start, end, dim, split, left, max_depth, q, k, r2, pe
 
 
 @njit
-def _knn_many(pts, live, slots, start, end, dim, split, left, max_depth, zq, k, r2, pend_slots,
-              pend_pts):  # fmt: skip
+def _knn_many(pts, slots, nodes, split, max_depth, zq, k, r2, pend_slots, pend_pts):
     m = zq.shape[0]
     ids = np.empty((m, k), np.int64)
     d2 = np.empty((m, k))
     hd = np.empty(k)
     hs = np.empty(k, np.int64)
     for r in range(m):
-        cnt = _knn_into(pts, live, slots, start, end, dim, split, left, max_depth, zq[r], k, r2,
-                        pend_slots, pend_pts, hd, hs)  # fmt: skip
+        cnt = _knn_into(
+            pts, slots, nodes, split, max_depth, zq[r], k, r2, pend_slots, pend_pts, hd, hs
+        )
         sorted_out(hd, hs, cnt, k, ids[r], d2[r])
     return ids, d2

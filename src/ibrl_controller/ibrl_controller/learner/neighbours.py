@@ -149,7 +149,7 @@ class NeighbourIndex:
     (candidate queries, policy.py). When ``rebuild_every`` insertions or tombstones have
     accumulated, a new snapshot is taken and its trees are built *incrementally*: every add or
     remove call advances the build by a fixed number of work units (kdtree.TreeBuild), sized
-    so that the build completes within rebuild_every / 4 calls; meanwhile the old trees plus
+    so that the build completes within rebuild_every / 2 calls; meanwhile the old trees plus
     the pending scan answer every query exactly. At completion the new trees are swapped in:
     snapshot points removed since (slot dead, or reused: birth stamp differs) become
     tombstones, and pending keeps only the instances added after the snapshot."""
@@ -174,6 +174,16 @@ class NeighbourIndex:
     def set_projection(self, projection: np.ndarray | None) -> None:
         """Set the candidate projection (d, d_y); takes effect at the next rebuild."""
         self.projection = projection
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the index: trees, snapshot, slot maps, a build in progress."""
+        n = self.tree_ids.nbytes + self.tree_points.nbytes
+        n += self.slot_tree_pos.nbytes + self.slot_tree_pos_y.nbytes
+        n += sum(t.nbytes for t in (self.tree, self.tree_y) if t is not None)
+        if self._build is not None:
+            n += sum(b.nbytes for b in self._build.builds) + self._build.points.nbytes
+        return n
 
     @property
     def tree_live(self) -> np.ndarray:
@@ -202,8 +212,8 @@ class NeighbourIndex:
         for s in np.asarray(slots).tolist():
             pos = self.slot_tree_pos[s]
             if pos >= 0:  # tombstone in the trees
-                self.tree.live[pos] = False
-                self.tree_y.live[self.slot_tree_pos_y[s]] = False
+                self.tree.slots[pos] = -1
+                self.tree_y.slots[self.slot_tree_pos_y[s]] = -1
                 self.slot_tree_pos[s] = self.slot_tree_pos_y[s] = -1
                 self.n_dead += 1
             else:
@@ -217,7 +227,7 @@ class NeighbourIndex:
             if self._build.advance():
                 self._swap(self._build)
         elif len(self.pending) > self.rebuild_every or self.n_dead > self.rebuild_every:
-            self._build = _Rebuild.start(self, max(self.rebuild_every // 4, 1))
+            self._build = _Rebuild.start(self, max(self.rebuild_every // 2, 1))
 
     def rebuild(self) -> None:
         """New snapshot of all alive instances, built now (after z changed, or on demand)."""
@@ -236,9 +246,8 @@ class NeighbourIndex:
         if len(ids):
             # snapshot rows removed since the snapshot: tombstones (slot dead or reused)
             ok = mem.alive[ids] & (mem.birth[ids] == b.births)
-            for t in (tree, tree_y):
-                t.slots = ids[t.perm]
-                t.live = ok[t.perm]
+            tree.set_slots(ids, ok)
+            tree_y.set_slots(ids, ok)
             self.slot_tree_pos[tree.slots[tree.live]] = np.flatnonzero(tree.live)
             self.slot_tree_pos_y[tree_y.slots[tree_y.live]] = np.flatnonzero(tree_y.live)
             self.n_dead = int(len(ids) - ok.sum())
@@ -312,7 +321,7 @@ class NeighbourIndex:
         self.rebuilds -= 1
         if self.tree is not None:  # the saved tombstones (births may have been reused)
             for t, pos in ((self.tree, self.slot_tree_pos), (self.tree_y, self.slot_tree_pos_y)):
-                t.live = live[t.perm]
+                t.set_slots(self.tree_ids, live)
                 pos[:] = -1
                 pos[t.slots[t.live]] = np.flatnonzero(t.live)
         self.pending = [int(v) for v in s["pending"]]
@@ -321,7 +330,7 @@ class NeighbourIndex:
         if "build_ids" in s:
             self._build = _Rebuild(
                 self, np.array(s["build_ids"], np.int64), np.array(s["build_births"], np.int64),
-                np.array(s["build_points"], float), max(self.rebuild_every // 4, 1),
+                np.array(s["build_points"], float), max(self.rebuild_every // 2, 1),
             )  # fmt: skip
             self._build.replay(np.array(s["build_work"], np.int64))
         alive = np.zeros(self.memory.capacity, bool)

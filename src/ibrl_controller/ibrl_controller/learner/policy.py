@@ -236,7 +236,32 @@ class _BeamEvaluator:
 
 
 @njit
-def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, grad):
+def kth_smallest(a, n, kth):
+    """The kth smallest (0-based) of a[:n], by in-place quickselect (reorders a[:n])."""
+    lo, hi = 0, n - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            return a[kth]
+    return a[kth]
+
+
+@njit
+def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, grad):
     """Q(s, a) at one unit action ``ua``; writes dQ/da into ``grad``. rel_a = A_c,
     b2 = 2 B_c (da, C), m = M (see _BeamEvaluator): d2_c = A_c + 2 a.B_c + a^T M a,
     w_c = exp(-d2_c) over the k nearest within tau_k (kernel.py),
@@ -250,18 +275,29 @@ def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, grad):
     for i in range(da):
         quad += uam[i] * ua[i]
     n_in = 0
-    for c in range(nc):
-        d = 0.0
-        for i in range(da):
-            d += ua[i] * b2[i, c]
-        d += rel_a[c]
-        d += quad
-        buf[c] = d
-        if d <= tau2:
-            n_in += 1
+    if da == 1:  # the common case: a loop that vectorises
+        u0 = ua[0]
+        b20 = b2[0]
+        for c in range(nc):
+            buf[c] = u0 * b20[c] + rel_a[c] + quad
+        for c in range(nc):
+            if buf[c] <= tau2:
+                sel[n_in] = buf[c]
+                n_in += 1
+    else:
+        for c in range(nc):
+            d = 0.0
+            for i in range(da):
+                d += ua[i] * b2[i, c]
+            d += rel_a[c]
+            d += quad
+            buf[c] = d
+            if d <= tau2:
+                sel[n_in] = d
+                n_in += 1
     cut = tau2
-    if nc > k and n_in > k:  # the k nearest only (ties at the k-th included, as np.partition)
-        cut = min(tau2, np.partition(buf[:nc], k - 1)[k - 1])
+    if n_in > k:  # the k nearest only (ties at the k-th included, as np.partition)
+        cut = kth_smallest(sel, n_in, k - 1)
     s0 = 0.0
     s1 = 0.0
     sb = np.zeros(da)
@@ -311,6 +347,7 @@ def _argsup_kernel(
             b2[i, c] = 2.0 * acc
     m = la.T @ la
     buf = np.empty(nc)
+    sel = np.empty(nc)
     g_row = np.empty(da)
     ng = grid.shape[0] + 1
     pts = np.empty((ng, da))
@@ -318,7 +355,7 @@ def _argsup_kernel(
     gg = np.empty((ng, da))
     for r in range(ng):
         pts[r] = pref if r == 0 else grid[r - 1]
-        qg[r] = _beam_q(pts[r], rel_a, b2, m, vals, tau2, k, w0, q0, buf, g_row)
+        qg[r] = _beam_q(pts[r], rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, g_row)
         gg[r] = g_row
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
     nb = len(order) + 1
@@ -349,7 +386,7 @@ def _argsup_kernel(
                 step = (h[b] / gn) * fractions[f]
                 for i in range(da):
                     trial[i] = min(max(ua[b, i] + step * g[b, i], -1.0), 1.0)
-                qt = _beam_q(trial, rel_a, b2, m, vals, tau2, k, w0, q0, buf, g_row)
+                qt = _beam_q(trial, rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, g_row)
                 if qt > best_q or f == 0:  # first maximum, as argmax
                     best_q, best_f = qt, f
                     best_u[:] = trial

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import njit
 from .averaging import SizeBound
 from .config import LearnerConfig
 from .instances import InstanceMemory
@@ -209,6 +210,29 @@ class QFunction:
         """Q_i += alpha_i * E * w_i / sum_j w_j for the neighbours (ids, d2) of x, with
         E = target - Q(x) (Eq. 2; Figure 1's E has the opposite sign, a typo). ``table``
         None updates every table toward the same target. Returns (E, Q(x) before)."""
+        cfg, mem = self.cfg, self.memory
+        ids = np.ascontiguousarray(ids, np.int64)
+        err0, q0, slots, p, deltas, v_used = _td_update_kernel(
+            ids, np.ascontiguousarray(d2, np.float64), mem.q, mem.visits, mem.last_used,
+            -1 if table is None else int(table), float(target), float(alpha), cfg.prior_weight,
+            cfg.prior_q, cfg.visit_exponent, cfg.alpha_instance_floor, int(self.stamp),
+        )  # fmt: skip
+        if learn_metric and len(slots) and self.metric.mode != "off":
+            du = (x - mem.x[slots]) / self.scaler.scale
+            self.metric.td_step_terms(alpha, err0, p * (v_used - q0), du)
+        p_full = np.zeros(len(ids))
+        p_full[ids >= 0] = p
+        self.last_weights = (ids, p_full)  # for the agent's eligibility trace
+        if len(slots):
+            self.size_bound.mark_dirty(slots)
+            self.value_version += 1
+            self._notify("update", slots, deltas)
+        return err0, q0
+
+    def td_update_reference(
+        self, x, ids, d2, target, alpha, table=None, learn_metric=False
+    ) -> tuple[float, float]:
+        """td_update_at in plain numpy: the reference the compiled kernel is tested against."""
         valid = ids >= 0
         slots = ids[valid]
         cfg, mem = self.cfg, self.memory
@@ -415,3 +439,64 @@ class QFunction:
             covered = set(self.index.tree_ids[self.index.tree_live].tolist())
             covered |= set(self.index.pending)
             assert covered == set(ids.tolist()), "index does not cover the alive instances"
+
+
+# ---------------------------------------------------------------- compiled kernels (numba)
+
+
+@njit
+def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0, prior_q,
+                      vexp, afloor, stamp):  # fmt: skip
+    """Eq. 2 for one neighbour set, in place: Q_i += alpha_i E w_i / (w0 + sum_j w_j) with
+    E = target - Q(x) per updated table (table -1: every table), alpha_i as
+    schedules.per_instance_alpha; visits += p; last_used = stamp. Returns (E and Q(x) of the
+    first updated table, slots, p, deltas (n_tables, n), that table's values before)."""
+    n_tab = qtab.shape[0]
+    n = 0
+    for c in range(len(ids)):
+        if ids[c] >= 0:
+            n += 1
+    slots = np.empty(n, np.int64)
+    w = np.empty(n)
+    total = w0
+    j = 0
+    for c in range(len(ids)):
+        if ids[c] >= 0:
+            slots[j] = ids[c]
+            w[j] = np.exp(-d2[c])
+            total += w[j]
+            j += 1
+    p = w / total if total > 0.0 else w
+    prior = (w0 / total) * prior_q if total > 0.0 else prior_q
+    a_i = np.empty(n)
+    for j in range(n):
+        if vexp == 0.0:
+            a_i[j] = alpha
+        else:
+            a_i[j] = max(min(afloor, alpha), alpha / (1.0 + visits[slots[j]]) ** vexp)
+    deltas = np.zeros((n_tab, n))
+    first = table if table >= 0 else 0
+    v_used = np.empty(n)
+    for j in range(n):
+        v_used[j] = qtab[first, slots[j]]
+    err0 = 0.0
+    q0 = 0.0
+    for t in range(n_tab):
+        if table >= 0 and t != table:
+            continue
+        q = 0.0
+        for j in range(n):
+            q += p[j] * qtab[t, slots[j]]
+        q += prior
+        err = target - q
+        if t == first:
+            err0, q0 = err, q
+        for j in range(n):
+            deltas[t, j] = (a_i[j] * err) * p[j]
+    for j in range(n):
+        s = slots[j]
+        for t in range(n_tab):
+            qtab[t, s] += deltas[t, j]
+        visits[s] += p[j]
+        last_used[s] = stamp
+    return err0, q0, slots, p, deltas, v_used
