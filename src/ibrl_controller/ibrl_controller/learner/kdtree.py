@@ -24,18 +24,20 @@ class TreeBuild:
 
     def __init__(self, points: np.ndarray, leafsize: int) -> None:
         n = len(points)
-        # the points are permuted in place (sequential scans); perm[p] = snapshot row
-        self.points = np.array(points, dtype=np.float64, order="C", copy=True)
+        # ``points`` (C-contiguous float64, owned by the build) are permuted in place, for
+        # sequential scans; perm[p] = the snapshot row now at position p
+        self.points = points
         self.leafsize = max(int(leafsize), 1)
         self.perm = np.arange(n, dtype=np.int64)
         size = 2 * n + 1  # splits leave both sides non-empty: at most 2n - 1 nodes
-        self.nodes = np.zeros((size, 5), np.int64)  # start, end, dim (-1: leaf), left, depth
-        self.nodes[:, 2] = -1
-        self.split = np.zeros(size, np.float64)
-        self.queue = np.zeros(size, np.int64)
+        # np.empty: the pages are touched only as nodes are made (no O(n) start-up cost)
+        self.nodes = np.empty((size, 5), np.int64)  # start, end, dim (-1: leaf), left, depth
+        self.nodes[0] = (0, n, -1, -1, 0)
+        self.split = np.empty(size, np.float64)
+        self.queue = np.empty(size, np.int64)
+        self.queue[0] = 0
         # n_nodes, queue head, queue tail, node being scanned, scan index, store index, work
         self.ctr = np.array([1, 0, 1, -1, 0, 0, 0], np.int64)
-        self.nodes[0, 1] = n
         self.done = n == 0
 
     @property
@@ -84,7 +86,13 @@ class KDTree:
 
     @classmethod
     def build(cls, points: np.ndarray, leafsize: int) -> KDTree:
-        return TreeBuild(points, leafsize).finish()
+        return TreeBuild(np.array(points, np.float64, order="C"), leafsize).finish()
+
+    def snapshot_points(self) -> np.ndarray:
+        """The points in snapshot order (rows as given to the build)."""
+        out = np.empty_like(self.points)
+        out[self.perm] = self.points
+        return out
 
     def set_slots(self, ids: np.ndarray, live: np.ndarray) -> None:
         """Slots of the snapshot rows (ids) and which rows are still alive (live)."""
@@ -98,11 +106,13 @@ class KDTree:
     def nbytes(self) -> int:
         return sum(a.nbytes for a in (self.points, self.perm, self.nodes, self.split, self.slots))
 
-    def knn(self, q, k, r2, pend_slots, pend_pts) -> tuple[np.ndarray, np.ndarray, int]:
+    def knn(self, q, k, r2, pend_slots, pend_pts, nd=None) -> tuple[np.ndarray, np.ndarray, int]:
         """The k nearest live points within squared radius r2 of q, pending points included:
-        (slots (k,) -1 padded, d2 (k,) inf padded, nearest first; number found)."""
-        return _knn(self.points, self.slots, self.nodes, self.split, self.max_depth, q, k, r2,
-                    pend_slots, pend_pts)  # fmt: skip
+        (slots (k,) -1 padded, d2 (k,) inf padded, nearest first; number found). nd: measure
+        distances over the first nd coordinates only (default all)."""
+        nd = len(q) if nd is None else nd
+        return _knn(self.points, self.slots, self.nodes, self.split, self.max_depth, q, nd, k,
+                    r2, pend_slots, pend_pts)  # fmt: skip
 
 
 def _empty() -> KDTree:
@@ -117,8 +127,8 @@ def knn_many(tree: KDTree | None, zq, k, r2, pend_slots, pend_pts):
     """knn for each row of zq: (ids (m, k), d2 (m, k))."""
     t = EMPTY if tree is None else tree
     zq = np.ascontiguousarray(zq, dtype=np.float64)
-    return _knn_many(t.points, t.slots, t.nodes, t.split, t.max_depth, zq, k, r2, pend_slots,
-                     pend_pts)  # fmt: skip
+    return _knn_many(t.points, t.slots, t.nodes, t.split, t.max_depth, zq, zq.shape[1], k, r2,
+                     pend_slots, pend_pts)  # fmt: skip
 
 
 # ---------------------------------------------------------------- compiled kernels
@@ -183,6 +193,8 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target):
             nodes[node, 3] = c
             nodes[c, 0], nodes[c, 1] = nodes[node, 0], store
             nodes[c + 1, 0], nodes[c + 1, 1] = store, e
+            nodes[c, 2] = nodes[c + 1, 2] = -1  # a leaf until split
+            nodes[c, 3] = nodes[c + 1, 3] = -1
             nodes[c, 4] = nodes[c + 1, 4] = nodes[node, 4] + 1
             queue[ctr[2]], queue[ctr[2] + 1] = c, c + 1
             ctr[2] += 2
@@ -193,8 +205,14 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target):
 @njit
 def sqdist(a, b):
     """|a - b|^2, summed in coordinate order (every exact distance in the learner)."""
+    return sqdist_n(a, b, a.shape[0])
+
+
+@njit
+def sqdist_n(a, b, nd):
+    """sqdist over the first nd coordinates (a partial sum of sqdist: never larger)."""
     acc = 0.0
-    for j in range(a.shape[0]):
+    for j in range(nd):
         t = a[j] - b[j]
         acc += t * t
     return acc
@@ -232,10 +250,11 @@ def heap_push(hd, hs, cnt, k, d, s):
 
 
 @njit
-def _knn_into(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts, hd, hs):
+def _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pend_pts, hd, hs):
+    """Distances over the first nd coordinates (nd < d: a projection onto leading axes)."""
     cnt = 0
     for t in range(len(pend_slots)):  # the pending scan first: it tightens the bound early
-        d = sqdist(q, pend_pts[t])
+        d = sqdist_n(q, pend_pts[t], nd)
         if d <= r2:
             cnt = heap_push(hd, hs, cnt, k, d, pend_slots[t])
     if len(pts) == 0:
@@ -259,12 +278,18 @@ def _knn_into(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pt
         if j < 0:  # leaf: exact distances to its live points
             for p in range(nodes[node, 0], nodes[node, 1]):
                 if slots[p] >= 0:
-                    dd = sqdist(q, pts[p])
+                    dd = sqdist_n(q, pts[p], nd)
                     if dd <= r2:
                         cnt = heap_push(hd, hs, cnt, k, dd, slots[p])
             continue
-        off = q[j] - split[node]
         lo = nodes[node, 3]
+        if j >= nd:  # a dimension the distance ignores: both sides, no bound gained
+            offs[sp + 1] = offs[sp]
+            stack[sp], lbs[sp] = lo + 1, lb
+            stack[sp + 1], lbs[sp + 1] = lo, lb
+            sp += 2
+            continue
+        off = q[j] - split[node]
         near, far = (lo, lo + 1) if off < 0.0 else (lo + 1, lo)
         old = offs[sp, j]
         far_lb = lb - old * old + off * off  # the far cell lies beyond the split plane
@@ -287,10 +312,10 @@ def sorted_out(hd, hs, cnt, k, ids_out, d2_out):
 
 
 @njit
-def _knn(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts):
+def _knn(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pend_pts):
     hd = np.empty(k)
     hs = np.empty(k, np.int64)
-    cnt = _knn_into(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts, hd, hs)
+    cnt = _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pend_pts, hd, hs)
     ids = np.empty(k, np.int64)
     d2 = np.empty(k)
     sorted_out(hd, hs, cnt, k, ids, d2)
@@ -298,7 +323,7 @@ def _knn(pts, slots, nodes, split, max_depth, q, k, r2, pend_slots, pend_pts):
 
 
 @njit
-def _knn_many(pts, slots, nodes, split, max_depth, zq, k, r2, pend_slots, pend_pts):
+def _knn_many(pts, slots, nodes, split, max_depth, zq, nd, k, r2, pend_slots, pend_pts):
     m = zq.shape[0]
     ids = np.empty((m, k), np.int64)
     d2 = np.empty((m, k))
@@ -306,7 +331,7 @@ def _knn_many(pts, slots, nodes, split, max_depth, zq, k, r2, pend_slots, pend_p
     hs = np.empty(k, np.int64)
     for r in range(m):
         cnt = _knn_into(
-            pts, slots, nodes, split, max_depth, zq[r], k, r2, pend_slots, pend_pts, hd, hs
+            pts, slots, nodes, split, max_depth, zq[r], nd, k, r2, pend_slots, pend_pts, hd, hs
         )
         sorted_out(hd, hs, cnt, k, ids[r], d2[r])
     return ids, d2

@@ -99,13 +99,13 @@ class BruteIndex:
         self.rebuilds = 0
         self.projection: np.ndarray | None = None
 
-    def set_projection(self, projection: np.ndarray | None) -> None:
+    def set_projection(self, projection: np.ndarray | None, state_dims: int | None = None):
         self.projection = projection
 
-    def candidates(self, yq: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, bool]:
+    def candidates(self, zs: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, bool]:
         alive = self.memory.alive_ids()
         y = self.memory.z[alive] @ self.projection
-        rel = y - yq
+        rel = y - zs @ self.projection
         d2 = np.einsum("nd,nd->n", rel, rel)
         near = np.flatnonzero(d2 <= radius * radius)
         if len(near) > cap:
@@ -145,12 +145,14 @@ class BruteIndex:
 class NeighbourIndex:
     """kd-tree snapshot + brute-force pending list + tombstones; exact k-NN within a radius.
 
-    Two trees over the same snapshot: over z (neighbour queries) and over y = z @ projection
-    (candidate queries, policy.py). When ``rebuild_every`` insertions or tombstones have
-    accumulated, a new snapshot is taken and its trees are built *incrementally*: every add or
-    remove call advances the build by a fixed number of work units (kdtree.TreeBuild), sized
-    so that the build completes within rebuild_every / 2 calls; meanwhile the old trees plus
-    the pending scan answer every query exactly. At completion the new trees are swapped in:
+    The tree indexes z (neighbour queries). Candidate queries (policy.py) measure distances in
+    y = z @ projection: when the action directions of z are its last axes (a diagonal Sigma)
+    y-distances are z-distances over the leading state coordinates and the same tree answers
+    them; otherwise a second tree indexes y. When ``rebuild_every`` insertions or tombstones
+    have accumulated, a new snapshot is taken and indexed *incrementally*: every add or remove
+    call advances the copy + build by a fixed number of work units (kdtree.TreeBuild), sized
+    so that it completes within rebuild_every / 2 calls; meanwhile the old tree plus the
+    pending scan answer every query exactly. At completion the new tree is swapped in:
     snapshot points removed since (slot dead, or reused: birth stamp differs) become
     tombstones, and pending keeps only the instances added after the snapshot."""
 
@@ -159,9 +161,8 @@ class NeighbourIndex:
         self.rebuild_every = int(rebuild_every)
         self.leafsize = int(leafsize)
         self.tree: KDTree | None = None  # over z
-        self.tree_y: KDTree | None = None  # over y = z @ projection
+        self.tree_y: KDTree | None = None  # over y = z @ projection (if not axis-aligned)
         self.tree_ids = np.zeros(0, np.int64)  # snapshot: slot of each snapshot row
-        self.tree_points = np.zeros((0, memory.dim))  # snapshot rows (z)
         self.slot_tree_pos = np.full(memory.capacity, -1, np.int64)  # slot -> tree point
         self.slot_tree_pos_y = np.full(memory.capacity, -1, np.int64)
         self.pending: list[int] = []
@@ -169,21 +170,21 @@ class NeighbourIndex:
         self.n_dead = 0
         self.rebuilds = 0
         self.projection: np.ndarray | None = None
+        self.state_dims: int | None = None  # y-distance = z-distance over z[:state_dims]
         self._build: _Rebuild | None = None
 
-    def set_projection(self, projection: np.ndarray | None) -> None:
-        """Set the candidate projection (d, d_y); takes effect at the next rebuild."""
+    def set_projection(self, projection: np.ndarray | None, state_dims: int | None = None):
+        """Set the candidate projection (d, d_y); ``state_dims``: the projection keeps exactly
+        z's first state_dims axes (then no second tree). Takes effect at the next rebuild."""
         self.projection = projection
+        self.state_dims = state_dims
 
     @property
-    def nbytes(self) -> int:
-        """Memory held by the index: trees, snapshot, slot maps, a build in progress."""
-        n = self.tree_ids.nbytes + self.tree_points.nbytes
-        n += self.slot_tree_pos.nbytes + self.slot_tree_pos_y.nbytes
-        n += sum(t.nbytes for t in (self.tree, self.tree_y) if t is not None)
-        if self._build is not None:
-            n += sum(b.nbytes for b in self._build.builds) + self._build.points.nbytes
-        return n
+    def tree_points(self) -> np.ndarray:
+        """The snapshot rows (z) in snapshot order."""
+        if self.tree is None:
+            return np.zeros((0, self.memory.dim))
+        return self.tree.snapshot_points()
 
     @property
     def tree_live(self) -> np.ndarray:
@@ -192,6 +193,15 @@ class NeighbourIndex:
         if self.tree is not None:
             live[self.tree.perm] = self.tree.live
         return live
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the index: trees, snapshot ids, slot maps, a build in progress."""
+        n = self.tree_ids.nbytes + self.slot_tree_pos.nbytes + self.slot_tree_pos_y.nbytes
+        n += sum(t.nbytes for t in (self.tree, self.tree_y) if t is not None)
+        if self._build is not None:
+            n += self._build.nbytes
+        return n
 
     # ------------------------------------------------------------------ maintenance
     def _ensure(self) -> None:
@@ -211,9 +221,10 @@ class NeighbourIndex:
         self._ensure()
         for s in np.asarray(slots).tolist():
             pos = self.slot_tree_pos[s]
-            if pos >= 0:  # tombstone in the trees
+            if pos >= 0:  # tombstone in the tree(s)
                 self.tree.slots[pos] = -1
-                self.tree_y.slots[self.slot_tree_pos_y[s]] = -1
+                if self.tree_y is not None:
+                    self.tree_y.slots[self.slot_tree_pos_y[s]] = -1
                 self.slot_tree_pos[s] = self.slot_tree_pos_y[s] = -1
                 self.n_dead += 1
             else:
@@ -239,32 +250,38 @@ class NeighbourIndex:
         tree, tree_y = b.finish()
         mem = self.memory
         ids = b.ids
-        self.tree_ids, self.tree_points = ids, b.points
+        self.tree_ids = ids
         self.slot_tree_pos[:] = -1
         self.slot_tree_pos_y[:] = -1
         self.tree, self.tree_y = (tree, tree_y) if len(ids) else (None, None)
+        self.n_dead = 0
         if len(ids):
             # snapshot rows removed since the snapshot: tombstones (slot dead or reused)
             ok = mem.alive[ids] & (mem.birth[ids] == b.births)
-            tree.set_slots(ids, ok)
-            tree_y.set_slots(ids, ok)
-            self.slot_tree_pos[tree.slots[tree.live]] = np.flatnonzero(tree.live)
-            self.slot_tree_pos_y[tree_y.slots[tree_y.live]] = np.flatnonzero(tree_y.live)
-            self.n_dead = int(len(ids) - ok.sum())
-        else:
-            self.n_dead = 0
+            self._set_live(ok)
+            self.n_dead = int(len(ids) - np.count_nonzero(ok))
         self.pending = [s for s in self.pending if self.slot_tree_pos[s] < 0]
         self._pend = None
         self._build = None
         self.rebuilds += 1
+
+    def _set_live(self, live: np.ndarray) -> None:
+        """Slots of the tree points from the snapshot ids and the per-row live flags."""
+        for t, pos in ((self.tree, self.slot_tree_pos), (self.tree_y, self.slot_tree_pos_y)):
+            if t is not None:
+                t.set_slots(self.tree_ids, live)
+                pos[:] = -1
+                pos[t.slots[t.live]] = np.flatnonzero(t.live)
 
     def _pending(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Pending slots with their z and y (cached until the pending list changes)."""
         if self._pend is None:
             slots = np.asarray(self.pending, np.int64)
             z = self.memory.z[slots]
-            y = z @ self.projection if self.projection is not None else z
-            self._pend = (slots, z, np.ascontiguousarray(y))
+            y = z
+            if self.state_dims is None and self.projection is not None:
+                y = np.ascontiguousarray(z @ self.projection)
+            self._pend = (slots, z, y)
         return self._pend
 
     # ------------------------------------------------------------------ query
@@ -280,14 +297,20 @@ class NeighbourIndex:
         ids, _ = self.query(zq, k, radius)
         return np.unique(ids[ids >= 0])
 
-    def candidates(self, yq: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, bool]:
-        """Alive instances within ``radius`` of yq in the projected coordinates y (the ``cap``
-        nearest if more, then complete is False), nearest first; returns (slots, complete)."""
+    def candidates(self, zs: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, bool]:
+        """Alive instances within ``radius`` of y = zs @ projection in the projected
+        coordinates (the ``cap`` nearest if more, then complete is False), nearest first;
+        returns (slots, complete)."""
         if self.projection is None:
             raise RuntimeError("candidates need set_projection() and a rebuild")
         slots, _, py = self._pending()
-        t = self.tree_y if self.tree_y is not None else EMPTY
-        ids, _, n = t.knn(np.asarray(yq, np.float64), cap + 1, radius * radius, slots, py)
+        zs = np.asarray(zs, np.float64)
+        if self.state_dims is not None:
+            t, q, nd = self.tree, zs, self.state_dims
+        else:
+            t, q, nd = self.tree_y, np.ascontiguousarray(zs @ self.projection), None
+        t = t if t is not None else EMPTY
+        ids, _, n = t.knn(q, cap + 1, radius * radius, slots, py, nd)
         if n > cap:
             return ids[:cap], False
         return ids[:n], True
@@ -302,37 +325,27 @@ class NeighbourIndex:
             "n_dead": self.n_dead,
         }
         if self._build is not None:  # the build in progress: snapshot and work done so far
-            b = self._build
-            s.update(
-                build_ids=b.ids, build_births=b.births, build_points=b.points, build_work=b.work
-            )
+            s.update(self._build.state_dict())
         return s
 
     def load_state_dict(self, s: dict) -> None:
-        """Restore the exact snapshot (same trees => identical answers, ties included),
-        and a build in progress at the same point of its work."""
+        """Restore the exact snapshot (same tree => identical answers, ties included), and a
+        build in progress at the same point of its work."""
         self._ensure()
-        self.tree_ids = np.array(s["tree_ids"], np.int64)
-        self.tree_points = np.array(s["tree_points"], float).reshape(len(self.tree_ids), -1)
-        live = np.array(s["tree_live"], np.bool_)
-        b = _Rebuild(self, self.tree_ids, self.memory.birth[self.tree_ids], self.tree_points, 1)
-        self.pending = []  # _swap keeps the pending instances not in the snapshot
+        ids = np.array(s["tree_ids"], np.int64)
+        pts = np.array(s["tree_points"], float).reshape(len(ids), -1)
+        b = _Rebuild(self, ids, self.memory.birth[ids], 1)
+        b.fill_from(pts)
+        self.pending = []  # restored below
         self._swap(b)
         self.rebuilds -= 1
-        if self.tree is not None:  # the saved tombstones (births may have been reused)
-            for t, pos in ((self.tree, self.slot_tree_pos), (self.tree_y, self.slot_tree_pos_y)):
-                t.set_slots(self.tree_ids, live)
-                pos[:] = -1
-                pos[t.slots[t.live]] = np.flatnonzero(t.live)
+        if self.tree is not None:  # the saved tombstones
+            self._set_live(np.array(s["tree_live"], np.bool_))
         self.pending = [int(v) for v in s["pending"]]
         self._pend = None
         self.n_dead = int(s["n_dead"])
         if "build_ids" in s:
-            self._build = _Rebuild(
-                self, np.array(s["build_ids"], np.int64), np.array(s["build_births"], np.int64),
-                np.array(s["build_points"], float), max(self.rebuild_every // 2, 1),
-            )  # fmt: skip
-            self._build.replay(np.array(s["build_work"], np.int64))
+            self._build = _Rebuild.from_state(self, s, max(self.rebuild_every // 2, 1))
         alive = np.zeros(self.memory.capacity, bool)
         alive[self.tree_ids[self.tree_live]] = True
         alive[self.pending] = True
@@ -341,38 +354,99 @@ class NeighbourIndex:
 
 
 class _Rebuild:
-    """A snapshot being indexed: both trees' builds, advanced a fixed budget per change."""
+    """A snapshot being indexed, advanced a fixed budget of work units per change: first the
+    snapshot rows are copied from memory (one unit per row), then the tree(s) are built."""
 
-    def __init__(self, index, ids, births, points, spread: int) -> None:
-        self.ids, self.births = ids, births
-        self.points = np.ascontiguousarray(points, dtype=np.float64)
-        proj = index.projection
-        y = self.points @ proj if proj is not None else self.points
-        self.builds = (TreeBuild(self.points, index.leafsize), TreeBuild(y, index.leafsize))
-        # units per change: the build completes within ``spread`` changes
-        total = TreeBuild.total_work(len(ids), index.leafsize)
+    def __init__(self, index: NeighbourIndex, ids, births, spread: int) -> None:
+        self.index, self.ids, self.births = index, ids, births
+        n, d = len(ids), index.memory.dim
+        self.points = np.empty((n, d))
+        proj = index.projection if index.state_dims is None else None
+        self.proj = proj
+        self.points_y = np.empty((n, proj.shape[1])) if proj is not None else None
+        self.filled = 0  # snapshot rows copied so far
+        self.builds: tuple[TreeBuild, ...] = ()
+        # units per change: the copy + build completes within ``spread`` changes
+        total = n + TreeBuild.total_work(n, index.leafsize) * (1 if proj is None else 2)
         self.budget = -(-total // spread) if spread > 1 else np.inf
 
     @classmethod
     def start(cls, index: NeighbourIndex, spread: int) -> _Rebuild:
         mem = index.memory
         ids = mem.alive_ids()
-        return cls(index, ids, mem.birth[ids].copy(), mem.z[ids], spread)
+        return cls(index, ids, mem.birth[ids], spread)
 
     @property
-    def work(self) -> np.ndarray:
-        return np.array([b.work for b in self.builds], np.int64)
+    def nbytes(self) -> int:
+        n = self.points.nbytes + (self.points_y.nbytes if self.points_y is not None else 0)
+        return n + sum(b.nbytes - b.points.nbytes for b in self.builds)
 
-    def advance(self) -> bool:
-        done = [b.run(self.budget) for b in self.builds]
-        return all(done)
+    def _copy(self, rows: float) -> None:
+        """Copy the next snapshot rows (z, and y if a second tree is needed)."""
+        a = self.filled
+        e = len(self.ids) if not np.isfinite(rows) else min(len(self.ids), a + int(rows))
+        self.points[a:e] = self.index.memory.z[self.ids[a:e]]
+        if self.points_y is not None:
+            self.points_y[a:e] = self.points[a:e] @ self.proj
+        self.filled = e
+        if e == len(self.ids):
+            leaf = self.index.leafsize
+            self.builds = (TreeBuild(self.points, leaf),)
+            if self.points_y is not None:
+                self.builds += (TreeBuild(self.points_y, leaf),)
 
-    def replay(self, work: np.ndarray) -> None:
-        for b, w in zip(self.builds, work.tolist(), strict=True):
-            b.run(w)
+    def fill_from(self, points: np.ndarray) -> None:
+        """The snapshot rows given (a checkpoint), instead of copying them from memory."""
+        self.points[:] = points
+        if self.points_y is not None:
+            self.points_y[:] = points @ self.proj
+        self.filled = len(points)
+        self._copy(0)
 
-    def finish(self) -> tuple[KDTree, KDTree]:
-        return self.builds[0].finish(), self.builds[1].finish()
+    def advance(self, units: float | None = None) -> bool:
+        """One change's budget of work (or ``units``); True when the tree(s) are complete."""
+        units = self.budget if units is None else units
+        if self.filled < len(self.ids):
+            rows = min(units, len(self.ids) - self.filled)
+            self._copy(rows)
+            units -= rows
+        if not self.builds:
+            self._copy(0)
+        if self.filled < len(self.ids):
+            return False
+        return all([b.run(units) for b in self.builds])
+
+    def finish(self) -> tuple[KDTree, KDTree | None]:
+        if not self.builds:  # rows still to copy (or an empty snapshot)
+            self._copy(np.inf)
+        trees = [b.finish() for b in self.builds]
+        return trees[0], (trees[1] if len(trees) > 1 else None)
+
+    def state_dict(self) -> dict:
+        pts = self.points[: self.filled]
+        if self.builds:  # rows permuted by the build so far: back to snapshot order
+            pts = np.empty_like(self.points)
+            pts[self.builds[0].perm] = self.points
+        return {
+            "build_ids": self.ids,
+            "build_births": self.births,
+            "build_points": pts,
+            "build_work": np.array([b.work for b in self.builds], np.int64),
+        }
+
+    @classmethod
+    def from_state(cls, index: NeighbourIndex, s: dict, spread: int) -> _Rebuild:
+        b = cls(index, np.array(s["build_ids"], np.int64), np.array(s["build_births"]), spread)
+        pts = np.array(s["build_points"], float).reshape(-1, index.memory.dim)
+        b.points[: len(pts)] = pts
+        if b.points_y is not None:
+            b.points_y[: len(pts)] = pts @ b.proj
+        b.filled = len(pts)
+        if b.filled == len(b.ids):
+            b._copy(0)  # make the builds
+            for t, w in zip(b.builds, s["build_work"].tolist(), strict=True):
+                t.run(w)
+        return b
 
 
 def make_index(memory: InstanceMemory, kind: str, rebuild_every: int, leafsize: int):

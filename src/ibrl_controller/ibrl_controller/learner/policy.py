@@ -70,7 +70,7 @@ class BeamSearch:
         u_c = (self.centre - q.scaler.offset[ds:]) / q.scaler.scale[ds:]
         la = L[:, ds:] * (self.half / q.scaler.scale[ds:])
         zs = L[:, :ds] @ u_s + L[:, ds:] @ u_c
-        ids, complete = q.index.candidates(zs @ q.index.projection, cfg.tau_k, cfg.candidate_cap)
+        ids, complete = q.index.candidates(zs, cfg.tau_k, cfg.candidate_cap)
         zc = q.memory.z[ids]
         if not complete:
             self.capped += 1
@@ -261,12 +261,13 @@ def kth_smallest(a, n, kth):
 
 
 @njit
-def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, grad):
-    """Q(s, a) at one unit action ``ua``; writes dQ/da into ``grad``. rel_a = A_c,
+def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, grad):
+    """Q(s, a) at one unit action ``ua`` over the candidates cidx[:n_sub] (ascending; the
+    others are known to lie beyond tau_k); writes dQ/da into ``grad``. rel_a = A_c,
     b2 = 2 B_c (da, C), m = M (see _BeamEvaluator): d2_c = A_c + 2 a.B_c + a^T M a,
     w_c = exp(-d2_c) over the k nearest within tau_k (kernel.py),
     dQ/da = -2 [sum_c w_c Q_c B_c - Q sum_c w_c B_c + (sum_c w_c Q_c - Q sum_c w_c) M a] / W."""
-    da, nc = b2.shape
+    da = b2.shape[0]
     uam = np.zeros(da)
     for i in range(da):
         for j in range(da):
@@ -275,36 +276,24 @@ def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, grad):
     for i in range(da):
         quad += uam[i] * ua[i]
     n_in = 0
-    if da == 1:  # the common case: a loop that vectorises
-        u0 = ua[0]
-        b20 = b2[0]
-        for c in range(nc):
-            buf[c] = u0 * b20[c] + rel_a[c] + quad
-        for c in range(nc):
-            if buf[c] <= tau2:
-                sel[n_in] = buf[c]
-                n_in += 1
-    else:
-        for c in range(nc):
-            d = 0.0
-            for i in range(da):
-                d += ua[i] * b2[i, c]
-            d += rel_a[c]
-            d += quad
-            buf[c] = d
-            if d <= tau2:
-                sel[n_in] = d
-                n_in += 1
+    for t in range(n_sub):
+        c = cidx[t]
+        d = _d2(ua, c, rel_a, b2, quad)
+        if d <= tau2:
+            sel[n_in], win[n_in] = d, c
+            n_in += 1
     cut = tau2
     if n_in > k:  # the k nearest only (ties at the k-th included, as np.partition)
-        cut = kth_smallest(sel, n_in, k - 1)
+        tmp[:n_in] = sel[:n_in]
+        cut = kth_smallest(tmp, n_in, k - 1)
     s0 = 0.0
     s1 = 0.0
     sb = np.zeros(da)
     sqb = np.zeros(da)
-    for c in range(nc):
-        d = buf[c]
+    for t in range(n_in):
+        d = sel[t]
         if d <= cut:
+            c = win[t]
             w = np.exp(-d)
             s0 += w
             s1 += w * vals[c]
@@ -321,6 +310,15 @@ def _beam_q(ua, rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, grad):
     for i in range(da):
         grad[i] = (sqb[i] - q * sb[i] + (s1 - q * s0) * uam[i]) * (-2.0 / total)
     return q
+
+
+@njit
+def _d2(ua, c, rel_a, b2, quad):
+    """d2_c(a) = 2 a.B_c + A_c + a^T M a, in the reference's order of operations."""
+    d = ua[0] * b2[0, c]
+    for i in range(1, ua.shape[0]):
+        d += ua[i] * b2[i, c]
+    return d + rel_a[c] + quad
 
 
 @njit
@@ -346,8 +344,15 @@ def _argsup_kernel(
                 acc += rel[c, j] * la[j, i]
             b2[i, c] = 2.0 * acc
     m = la.T @ la
-    buf = np.empty(nc)
     sel = np.empty(nc)
+    tmp = np.empty(nc)
+    win = np.empty(nc, np.int64)
+    every = np.arange(nc)
+    sub = np.empty(nc, np.int64)
+    # |z(a) - z_c| changes by at most |la|_F |a - a'|: bounds which candidates a line search
+    # of length h from a can bring within tau_k (the others are skipped, exactly)
+    lnorm = np.sqrt(np.trace(m))
+    tau = np.sqrt(tau2)
     g_row = np.empty(da)
     ng = grid.shape[0] + 1
     pts = np.empty((ng, da))
@@ -355,7 +360,9 @@ def _argsup_kernel(
     gg = np.empty((ng, da))
     for r in range(ng):
         pts[r] = pref if r == 0 else grid[r - 1]
-        qg[r] = _beam_q(pts[r], rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, g_row)
+        qg[r] = _beam_q(
+            pts[r], every, nc, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row
+        )
         gg[r] = g_row
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
     nb = len(order) + 1
@@ -380,13 +387,25 @@ def _argsup_kernel(
             if not (h[b] >= resolution and gn > 0):
                 continue
             any_active = True
+            quad = 0.0
+            for i in range(da):
+                for j in range(da):
+                    quad += ua[b, i] * m[i, j] * ua[b, j]
+            reach = (tau * (1.0 + 1e-9) + lnorm * h[b]) ** 2 + 1e-9
+            n_sub = 0
+            for c in range(nc):
+                if _d2(ua[b], c, rel_a, b2, quad) <= reach:
+                    sub[n_sub] = c
+                    n_sub += 1
             best_q = -np.inf
             best_f = 0
             for f in range(nf):
                 step = (h[b] / gn) * fractions[f]
                 for i in range(da):
                     trial[i] = min(max(ua[b, i] + step * g[b, i], -1.0), 1.0)
-                qt = _beam_q(trial, rel_a, b2, m, vals, tau2, k, w0, q0, buf, sel, g_row)
+                qt = _beam_q(
+                    trial, sub, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row
+                )
                 if qt > best_q or f == 0:  # first maximum, as argmax
                     best_q, best_f = qt, f
                     best_u[:] = trial

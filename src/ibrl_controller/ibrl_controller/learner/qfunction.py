@@ -110,7 +110,7 @@ class QFunction:
         self.metric = Metric(self.dim, cfg, self.action_dim)
         self.size_bound = SizeBound(self, cfg.size_bound_policy, cfg.max_instances, cfg.score_batch)
         self.search = BeamSearch(self)
-        self.index.set_projection(self._projection())
+        self.index.set_projection(self._projection(), self._state_block())
         self.stamp = 0  # the agent's step counter (LRU stamps)
         self.alpha = cfg.alpha_initial  # default step size for planner updates (agent sets it)
         self.value_version = 0  # bumped on every value change
@@ -405,12 +405,19 @@ class QFunction:
         u, _, _ = np.linalg.svd(self.metric.L[:, self.state_dim :], full_matrices=True)
         return u[:, self.action_dim :]
 
+    def _state_block(self) -> int | None:
+        """state_dim if an action change moves z only along its last action_dim axes (L's
+        action columns are zero in the state rows, e.g. a diagonal Sigma): y-distances are
+        then z-distances over the leading state_dim coordinates (one tree serves both)."""
+        ds = self.state_dim
+        return None if np.any(self.metric.L[:ds, ds:]) else ds
+
     def reindex(self) -> None:
         """Recompute z for every instance (after Sigma or the scale changed) and rebuild."""
         ids = self.memory.alive_ids()
         self.memory.z[ids] = self.to_z(self.memory.x[ids])
         self.z_epoch += 1
-        self.index.set_projection(self._projection())
+        self.index.set_projection(self._projection(), self._state_block())
         self.index.rebuild()
         self.size_bound.mark_dirty(ids)
         self.structure_version += 1
