@@ -37,6 +37,7 @@ def make_learner(n: int, search: str, args) -> IBRLLearner:
         k_neighbours=args.k,
         n_beams=args.beams,
         neighbour_search=search,
+        rebuild_every=args.rebuild_every,
         epsilon_initial=0.1,
         epsilon_floor=0.1,
     )
@@ -84,6 +85,7 @@ def main() -> None:
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--k", type=int, default=24)
     ap.add_argument("--beams", type=int, default=4, help="refined beams (+ the preferred one)")
+    ap.add_argument("--rebuild-every", type=int, default=LearnerConfig().rebuild_every)
     ap.add_argument(
         "--cpu-time",
         action="store_true",

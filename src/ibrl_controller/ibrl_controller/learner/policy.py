@@ -358,10 +358,37 @@ def _argsup_kernel(
     pts = np.empty((ng, da))
     qg = np.empty(ng)
     gg = np.empty((ng, da))
+    # one action dimension: candidate c is within tau_k only for a in [lo_c, hi_c] (the roots
+    # of the quadratic d2_c(a) = tau_k^2, widened: a superset; the exact test is in _beam_q)
+    lo = np.full(nc, -np.inf)
+    hi = np.full(nc, np.inf)
+    if da == 1 and m[0, 0] > 0.0:
+        t2 = tau2 * (1.0 + 1e-9) + 1e-12
+        for c in range(nc):
+            disc = b2[0, c] * b2[0, c] - 4.0 * m[0, 0] * (rel_a[c] - t2)
+            if disc < 0.0:
+                lo[c], hi[c] = np.inf, -np.inf  # never within
+            else:
+                root = np.sqrt(disc)
+                lo[c] = (-b2[0, c] - root) / (2.0 * m[0, 0]) - 1e-9 * (1.0 + abs(b2[0, c]))
+                hi[c] = (-b2[0, c] + root) / (2.0 * m[0, 0]) + 1e-9 * (1.0 + abs(b2[0, c]))
+    lists = np.empty((ng, nc), np.int64)  # per screened action: candidates (ascending)
+    counts = np.zeros(ng, np.int64)
     for r in range(ng):
         pts[r] = pref if r == 0 else grid[r - 1]
+    if da == 1:  # the grid is ascending (linspace): each candidate's rows by bisection
+        gv = grid[:, 0]
+        for c in range(nc):
+            if lo[c] <= pref[0] <= hi[c]:
+                lists[0, counts[0]] = c
+                counts[0] += 1
+            for r in range(np.searchsorted(gv, lo[c]), np.searchsorted(gv, hi[c], "right")):
+                lists[r + 1, counts[r + 1]] = c
+                counts[r + 1] += 1
+    for r in range(ng):
+        cidx, n_c = (lists[r], counts[r]) if da == 1 else (every, nc)
         qg[r] = _beam_q(
-            pts[r], every, nc, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row
+            pts[r], cidx, n_c, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row
         )
         gg[r] = g_row
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
@@ -387,16 +414,23 @@ def _argsup_kernel(
             if not (h[b] >= resolution and gn > 0):
                 continue
             any_active = True
-            quad = 0.0
-            for i in range(da):
-                for j in range(da):
-                    quad += ua[b, i] * m[i, j] * ua[b, j]
-            reach = (tau * (1.0 + 1e-9) + lnorm * h[b]) ** 2 + 1e-9
             n_sub = 0
-            for c in range(nc):
-                if _d2(ua[b], c, rel_a, b2, quad) <= reach:
-                    sub[n_sub] = c
-                    n_sub += 1
+            if da == 1:  # trials lie in [a - h, a + h]: the candidates whose interval meets it
+                a_lo, a_hi = ua[b, 0] - h[b], ua[b, 0] + h[b]
+                for c in range(nc):
+                    if lo[c] <= a_hi and hi[c] >= a_lo:
+                        sub[n_sub] = c
+                        n_sub += 1
+            else:
+                quad = 0.0
+                for i in range(da):
+                    for j in range(da):
+                        quad += ua[b, i] * m[i, j] * ua[b, j]
+                reach = (tau * (1.0 + 1e-9) + lnorm * h[b]) ** 2 + 1e-9
+                for c in range(nc):
+                    if _d2(ua[b], c, rel_a, b2, quad) <= reach:
+                        sub[n_sub] = c
+                        n_sub += 1
             best_q = -np.inf
             best_f = 0
             for f in range(nf):

@@ -1,0 +1,222 @@
+"""The compiled (numba) kernels against their plain-numpy references: beam-search argsup,
+exact neighbours from a candidate set, the kd-tree and its incremental build, averaging
+scores, the TD update and dirty marking; and a checkpoint taken in the middle of an
+incremental rebuild continues identically."""
+
+import copy
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
+
+import numpy as np
+import pytest
+
+from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner.averaging import _mark_dirty
+from ibrl_controller.learner.kdtree import KDTree, TreeBuild
+from ibrl_controller.learner.neighbours import _finish, finish_one
+
+
+def filled(n=400, state_dim=2, action_low=(-1.0,), action_high=(1.0,), seed=0, **kw):
+    cfg = LearnerConfig(bandwidth=0.3, max_instances=10_000, **kw)
+    ones = np.ones(state_dim)
+    ag = IBRLLearner(state_dim, list(action_low), list(action_high), cfg, -ones, ones, seed=seed)
+    rng = np.random.default_rng(seed)
+    da = len(action_low)
+    x = rng.uniform(-1, 1, (n, state_dim + da)) * np.r_[ones, action_high]
+    v = np.sin(3 * x[:, -1]) * np.cos(2 * x[:, 0]) + 0.3 * x[:, 1] + rng.normal(0, 0.05, n)
+    ag.q.add_instances(x, np.vstack([v, v + rng.normal(0, 0.1, n)]))
+    return ag
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"prior_weight": 0.3, "prior_q": -1.0, "k_neighbours": 5},
+        {"action_low": (-1.0, -2.0), "action_high": (1.0, 2.0), "sigma_mode": "full"},
+    ],
+)
+def test_argsup_kernel_matches_numpy_reference(kw):
+    ag = filled(**kw)
+    rng = np.random.default_rng(1)
+    same, n = 0, 40
+    for _ in range(n):
+        s = rng.uniform(-1, 1, 2)
+        cand = ag.q.search.candidates(s)
+        for table in (0, 1, None):
+            a = ag.q.search.argsup(s, table, None, cand)
+            r = ag.q.search.argsup_reference(s, table, None, cand)
+            same += np.array_equal(a, r)
+            # where they differ it is a float-order tie: the same value, up to rounding
+            qa, qr = ag.q.predict(np.array([[*s, *a], [*s, *r]]), table)
+            assert qa == pytest.approx(qr, rel=1e-9, abs=1e-9)
+    assert same >= 0.9 * 3 * n
+
+
+def test_finish_kernel_equals_numpy_finish():
+    rng = np.random.default_rng(2)
+    z = rng.normal(size=(300, 5))
+    z[7] = z[3]  # an exact duplicate (tie)
+    for _ in range(50):
+        zq = rng.normal(size=5)
+        cand = rng.choice(300, rng.integers(0, 120), replace=False)
+        cand[: len(cand) // 5] = -1  # padding entries
+        for k, radius in ((1, 2.0), (24, 2.5), (200, np.inf)):
+            ids, d2 = finish_one(zq, cand, z, k, radius)
+            rid, rd2 = _finish(zq[None], cand[None], z, k, radius)
+            assert np.array_equal(d2, rd2)  # bit-identical distances, nearest first
+            ok = np.isfinite(rd2[0])
+            assert set(ids[0][ok]) == set(rid[0][ok]) or np.unique(rd2[0][ok]).size < ok.sum()
+            assert np.all(ids[0][~ok] == -1)
+
+
+def brute_knn(points, alive, q, k, r2, nd):
+    d2 = ((points[:, :nd] - q[:nd]) ** 2).sum(axis=1)
+    d2[~alive] = np.inf
+    sel = np.flatnonzero(d2 <= r2)
+    sel = sel[np.argsort(d2[sel], kind="stable")][:k]
+    return sel, d2[sel]
+
+
+@pytest.mark.parametrize("leafsize", [1, 4, 16])
+def test_kdtree_knn_equals_brute_force_with_tombstones_and_projection(leafsize):
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(500, 5))
+    pts[10:20] = pts[0]  # duplicates: a big leaf must still be exact
+    tree = KDTree.build(pts, leafsize)
+    alive = rng.random(500) > 0.2
+    ids = np.arange(500) + 1000  # slots differ from rows
+    tree.set_slots(ids, alive)
+    none = np.zeros(0, np.int64), np.zeros((0, 5))
+    for _ in range(40):
+        q = rng.normal(size=5)
+        for k, r2, nd in ((1, 1.0, 5), (7, 2.0, 5), (30, np.inf, 5), (25, 1.5, 3)):
+            got, gd2, n = tree.knn(q, k, r2, *none, nd)
+            sel, sd2 = brute_knn(pts, alive, q, k, r2, nd)
+            assert n == len(sel)
+            assert np.allclose(gd2[:n], sd2, rtol=1e-14, atol=0)
+            far = sd2 < (sd2[-1] if n else 0)  # ties at the k-th may swap
+            assert set(got[:n][gd2[:n] < (sd2[-1] if n else 0)]) == set(ids[sel[far]])
+            assert np.all(got[n:] == -1)
+
+
+def test_incremental_build_is_independent_of_slicing():
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(2000, 4))
+    whole = TreeBuild(pts.copy(), 8)
+    whole.run(np.inf)
+    sliced = TreeBuild(pts.copy(), 8)
+    steps = 0
+    while not sliced.run(int(rng.integers(1, 900))):
+        steps += 1
+    assert steps > 10  # really built in many slices
+    a, b = whole.finish(), sliced.finish()
+    for name in ("points", "perm", "nodes", "split"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))
+    assert np.array_equal(a.snapshot_points(), pts)
+    assert whole.work <= TreeBuild.total_work(2000, 8) * 1.5  # the budget estimate is honest
+
+
+def test_scores_kernel_matches_numpy_reference():
+    ag = filled(prior_weight=0.2)
+    q = ag.q
+    slots = q.memory.alive_ids()[::7]
+    got = q.size_bound.scores(slots)
+    ref = q.size_bound.scores_reference(slots)
+    assert np.all(np.isfinite(got))
+    assert np.allclose(got, ref, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("table", [None, 0, 1])
+def test_td_update_kernel_matches_numpy_reference(table):
+    ag = filled(visit_exponent=0.5, prior_weight=0.1)
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        x = rng.uniform(-1, 1, 3)
+        ids, d2 = ag.q.neighbours(x[None])
+        target = float(rng.normal())
+        a, b = copy.deepcopy(ag.q), copy.deepcopy(ag.q)
+        e1 = a.td_update_at(x, ids[0], d2[0], target, 0.3, table, learn_metric=True)
+        e2 = b.td_update_reference(x, ids[0], d2[0], target, 0.3, table, learn_metric=True)
+        assert np.allclose(e1, e2, rtol=1e-12, atol=1e-14)
+        for name in ("q", "visits", "last_used", "dirty"):
+            assert np.allclose(getattr(a.memory, name), getattr(b.memory, name), rtol=1e-12)
+        assert np.allclose(a.metric.pending, b.metric.pending, rtol=1e-12)
+        assert list(a.size_bound.dirty_queue) == list(b.size_bound.dirty_queue)
+        ag.q = a
+
+
+def test_mark_dirty_kernel_equals_unique_of_clean_alive_slots():
+    rng = np.random.default_rng(6)
+    alive = rng.random(50) > 0.3
+    dirty = rng.random(50) > 0.6
+    slots = rng.integers(-1, 50, 40)
+    expect = np.unique([s for s in slots if s >= 0 and alive[s] and not dirty[s]])
+    d = dirty.copy()
+    got = _mark_dirty(slots, alive, d)
+    assert np.array_equal(got, expect)
+    assert np.array_equal(d, dirty | np.isin(np.arange(50), expect))
+
+
+def test_checkpoint_mid_rebuild_continues_identically(tmp_path):
+    cfg = LearnerConfig(max_instances=300, rebuild_every=64, tau_d=0.05, bandwidth=0.2)
+    ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=3)
+    rng = np.random.default_rng(0)
+
+    def walk(agent, s, n, rng):
+        out = []
+        for _ in range(n):
+            a = agent.step(s, -float(s @ s))
+            out.append(a.copy())
+            s = np.clip(0.9 * s + 0.3 * a[0] + rng.normal(0, 0.2, 2), -1, 1)
+        return np.array(out), s
+
+    ag.begin_episode()
+    s = np.zeros(2)
+    mid = 0
+    for _ in range(2000):  # until a rebuild is in progress, past the bound (averaging on)
+        _, s = walk(ag, s, 1, rng)
+        if ag.q.index._build is not None and ag.q.count >= 300:
+            mid += 1
+            if mid == 3:
+                break
+    b = ag.q.index._build
+    assert b is not None and 0 < b.work.sum()  # in the middle of the build
+    path = tmp_path / "mid.npz"
+    ag.save(path)
+    bg = IBRLLearner.load(path)
+    assert bg.q.index._build is not None
+    assert np.array_equal(bg.q.index._build.work, b.work)
+    a1, _ = walk(ag, s.copy(), 150, np.random.default_rng(9))
+    a2, _ = walk(bg, s.copy(), 150, np.random.default_rng(9))
+    assert np.array_equal(a1, a2)
+    assert ag.q.index.rebuilds > 0
+    ag.q.check_consistency()
+    bg.q.check_consistency()
+
+
+def test_incremental_rebuild_work_per_change_is_bounded():
+    cfg = LearnerConfig(value_estimator="single", rebuild_every=40, max_instances=10_000)
+    ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2))
+    rng = np.random.default_rng(7)
+    ag.q.add_instances(rng.uniform(-1, 1, (3000, 3)), rng.normal(size=3000))
+    ag.q.index.rebuild()
+    idx = ag.q.index
+    changes, seen = 0, False
+    while not seen or idx._build is not None:
+        b = idx._build
+        before = b.work.sum() + b.filled if b is not None else None
+        ag.q.add_instances(rng.uniform(-1, 1, (1, 3)), rng.normal(size=1))
+        if b is not None and idx._build is b:
+            assert b.work.sum() + b.filled - before <= b.budget  # bounded work per change
+        seen |= idx._build is not None
+        changes += 1
+        zq = rng.uniform(-3, 3, (2, 3))
+        ids, d2 = idx.query(zq, 5, 2.0)  # exact during the build (vs the numpy scan)
+        z = ag.q.memory.z[ag.q.memory.alive_ids()]
+        ref = np.sort(((z[None] - zq[:, None]) ** 2).sum(-1), axis=1)[:, :5]
+        ref[ref > 4.0] = np.inf
+        assert np.allclose(d2, ref, rtol=1e-12)
+    assert changes <= 40 + 1 + 40 // 2 + 5  # started after rebuild_every, done within spread
