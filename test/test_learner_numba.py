@@ -48,7 +48,7 @@ def test_argsup_kernel_matches_numpy_reference(kw):
         for table in (0, 1, None):
             a = ag.q.search.argsup(s, table, None, cand)
             r = ag.q.search.argsup_reference(s, table, None, cand)
-            same += np.array_equal(a, r)
+            same += np.allclose(a, r, rtol=0, atol=1e-9)  # equal up to float order
             # where they differ it is a float-order tie: the same value, up to rounding
             qa, qr = ag.q.predict(np.array([[*s, *a], [*s, *r]]), table)
             assert qa == pytest.approx(qr, rel=1e-9, abs=1e-9)
@@ -160,7 +160,8 @@ def test_mark_dirty_kernel_equals_unique_of_clean_alive_slots():
     assert np.array_equal(d, dirty | np.isin(np.arange(50), expect))
 
 
-def test_checkpoint_mid_rebuild_continues_identically(tmp_path):
+@pytest.mark.parametrize("phase", ["copy", "build"])
+def test_checkpoint_mid_rebuild_continues_identically(tmp_path, phase):
     cfg = LearnerConfig(max_instances=300, rebuild_every=64, tau_d=0.05, bandwidth=0.2)
     ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=3)
     rng = np.random.default_rng(0)
@@ -175,15 +176,17 @@ def test_checkpoint_mid_rebuild_continues_identically(tmp_path):
 
     ag.begin_episode()
     s = np.zeros(2)
-    mid = 0
-    for _ in range(2000):  # until a rebuild is in progress, past the bound (averaging on)
+    for _ in range(3000):  # until a rebuild is in that phase, past the bound (averaging on)
         _, s = walk(ag, s, 1, rng)
-        if ag.q.index._build is not None and ag.q.count >= 300:
-            mid += 1
-            if mid == 3:
+        b = ag.q.index._build
+        if b is not None and ag.q.count >= 300 and ag.q.index.rebuilds >= 2:
+            if (phase == "copy") == (0 < b.filled < len(b.ids)) and (
+                phase == "copy" or b.work.sum() > 0
+            ):
                 break
     b = ag.q.index._build
-    assert b is not None and 0 < b.work.sum()  # in the middle of the build
+    assert b is not None  # in the middle of copying the snapshot / building the tree
+    assert (0 < b.filled < len(b.ids)) if phase == "copy" else (0 < b.work.sum())
     path = tmp_path / "mid.npz"
     ag.save(path)
     bg = IBRLLearner.load(path)

@@ -34,6 +34,7 @@ class TreeBuild:
         self.nodes = np.empty((size, 5), np.int64)  # start, end, dim (-1: leaf), left, depth
         self.nodes[0] = (0, n, -1, -1, 0)
         self.split = np.empty(size, np.float64)
+        self.split[0] = 0.0
         self.queue = np.empty(size, np.int64)
         self.queue[0] = 0
         # n_nodes, queue head, queue tail, node being scanned, scan index, store index, work
@@ -194,6 +195,7 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target):
             nodes[c, 0], nodes[c, 1] = nodes[node, 0], store
             nodes[c + 1, 0], nodes[c + 1, 1] = store, e
             nodes[c, 2] = nodes[c + 1, 2] = -1  # a leaf until split
+            split[c] = split[c + 1] = 0.0
             nodes[c, 3] = nodes[c + 1, 3] = -1
             nodes[c, 4] = nodes[c + 1, 4] = nodes[node, 4] + 1
             queue[ctr[2]], queue[ctr[2] + 1] = c, c + 1

@@ -377,6 +377,11 @@ class _Rebuild:
         return cls(index, ids, mem.birth[ids], spread)
 
     @property
+    def work(self) -> np.ndarray:
+        """Build work done so far, per tree (empty while rows are being copied)."""
+        return np.array([b.work for b in self.builds], np.int64)
+
+    @property
     def nbytes(self) -> int:
         n = self.points.nbytes + (self.points_y.nbytes if self.points_y is not None else 0)
         return n + sum(b.nbytes - b.points.nbytes for b in self.builds)
@@ -431,7 +436,7 @@ class _Rebuild:
             "build_ids": self.ids,
             "build_births": self.births,
             "build_points": pts,
-            "build_work": np.array([b.work for b in self.builds], np.int64),
+            "build_work": self.work,
         }
 
     @classmethod
