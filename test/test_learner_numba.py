@@ -179,14 +179,14 @@ def test_checkpoint_mid_rebuild_continues_identically(tmp_path, phase):
     for _ in range(3000):  # until a rebuild is in that phase, past the bound (averaging on)
         _, s = walk(ag, s, 1, rng)
         b = ag.q.index._build
-        if b is not None and ag.q.count >= 300 and ag.q.index.rebuilds >= 2:
-            if (phase == "copy") == (0 < b.filled < len(b.ids)) and (
-                phase == "copy" or b.work.sum() > 0
-            ):
-                break
+        ready = b is not None and ag.q.count >= 300 and ag.q.index.rebuilds >= 2
+        copying = ready and 0 < b.filled < len(b.ids)
+        building = ready and b.filled == len(b.ids) and b.work.sum() > 0
+        if copying if phase == "copy" else building:
+            break
     b = ag.q.index._build
     assert b is not None  # in the middle of copying the snapshot / building the tree
-    assert (0 < b.filled < len(b.ids)) if phase == "copy" else (0 < b.work.sum())
+    assert (0 < b.filled < len(b.ids)) if phase == "copy" else (b.work.sum() > 0)
     path = tmp_path / "mid.npz"
     ag.save(path)
     bg = IBRLLearner.load(path)
@@ -217,7 +217,7 @@ def test_incremental_rebuild_work_per_change_is_bounded():
         seen |= idx._build is not None
         changes += 1
         zq = rng.uniform(-3, 3, (2, 3))
-        ids, d2 = idx.query(zq, 5, 2.0)  # exact during the build (vs the numpy scan)
+        _, d2 = idx.query(zq, 5, 2.0)  # exact during the build (vs the numpy scan)
         z = ag.q.memory.z[ag.q.memory.alive_ids()]
         ref = np.sort(((z[None] - zq[:, None]) ** 2).sum(-1), axis=1)[:, :5]
         ref[ref > 4.0] = np.inf
