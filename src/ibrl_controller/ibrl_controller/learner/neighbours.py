@@ -219,7 +219,10 @@ class NeighbourIndex:
 
     def remove(self, slots: np.ndarray) -> None:
         self._ensure()
+        b, birth = self._build, self.memory.birth
         for s in np.asarray(slots).tolist():
+            if b is not None and birth[s] < b.cut:  # a snapshot row of the build: note it
+                b.removed.append(s)
             pos = self.slot_tree_pos[s]
             if pos >= 0:  # tombstone in the tree(s)
                 self.tree.slots[pos] = -1
@@ -244,23 +247,30 @@ class NeighbourIndex:
         """New snapshot of all alive instances, built now (after z changed, or on demand)."""
         self._ensure()
         self._build = None
-        self._swap(_Rebuild.start(self, 1))
+        b = _Rebuild.start(self, 1)
+        while not b.advance():
+            pass
+        self._swap(b)
 
     def _swap(self, b: _Rebuild) -> None:
-        tree, tree_y = b.finish()
-        mem = self.memory
-        ids = b.ids
-        self.tree_ids = ids
-        self.slot_tree_pos[:] = -1
-        self.slot_tree_pos_y[:] = -1
-        self.tree, self.tree_y = (tree, tree_y) if len(ids) else (None, None)
-        self.n_dead = 0
-        if len(ids):
-            # snapshot rows removed since the snapshot: tombstones (slot dead or reused)
-            ok = mem.alive[ids] & (mem.birth[ids] == b.births)
-            self._set_live(ok)
-            self.n_dead = int(len(ids) - np.count_nonzero(ok))
-        self.pending = [s for s in self.pending if self.slot_tree_pos[s] < 0]
+        """Put a completed build in place: O(changes since its snapshot), not O(n)."""
+        tree, tree_y = b.trees
+        self.tree_ids = b.ids
+        self.tree, self.tree_y = (tree, tree_y) if len(b.ids) else (None, None)
+        cap = self.memory.capacity
+        pos = [np.concatenate([p, np.full(cap - len(p), -1, np.int64)]) for p in b.pos]
+        self.slot_tree_pos = pos[0]
+        self.slot_tree_pos_y = pos[1] if len(pos) > 1 else np.full(cap, -1, np.int64)
+        # snapshot rows removed since the snapshot (slot dead, or reused): tombstones
+        for s in b.removed:
+            for t, p in ((tree, self.slot_tree_pos), (tree_y, self.slot_tree_pos_y)):
+                if t is not None and p[s] >= 0:
+                    t.slots[p[s]] = -1
+                    p[s] = -1
+        self.n_dead = len(b.removed)
+        # pending keeps the instances born after the snapshot
+        pend = np.asarray(self.pending, np.int64)
+        self.pending = pend[self.memory.birth[pend] >= b.cut].tolist()
         self._pend = None
         self._build = None
         self.rebuilds += 1
@@ -336,6 +346,8 @@ class NeighbourIndex:
         pts = np.array(s["tree_points"], float).reshape(len(ids), -1)
         b = _Rebuild(self, ids, self.memory.birth[ids], 1)
         b.fill_from(pts)
+        while not b.advance():
+            pass
         self.pending = []  # restored below
         self._swap(b)
         self.rebuilds -= 1
@@ -354,11 +366,16 @@ class NeighbourIndex:
 
 
 class _Rebuild:
-    """A snapshot being indexed, advanced a fixed budget of work units per change: first the
-    snapshot rows are copied from memory (one unit per row), then the tree(s) are built."""
+    """A snapshot being indexed, advanced a fixed budget of work units per change, in three
+    phases: copy the snapshot rows from memory (a unit per row), build the tree(s)
+    (kdtree.TreeBuild units), then fill the new trees' slot ids and slot -> point maps (a unit
+    per row). Removals of snapshot instances meanwhile are noted and applied at the swap."""
 
-    def __init__(self, index: NeighbourIndex, ids, births, spread: int) -> None:
+    def __init__(self, index: NeighbourIndex, ids, births, spread: int, cut=None) -> None:
         self.index, self.ids, self.births = index, ids, births
+        # instances born before ``cut`` were alive at the snapshot: exactly the rows of ids
+        self.cut = int(cut) if cut is not None else index.memory.next_birth
+        self.removed: list[int] = []  # snapshot slots removed since
         n, d = len(ids), index.memory.dim
         self.points = np.empty((n, d))
         proj = index.projection if index.state_dims is None else None
@@ -366,9 +383,12 @@ class _Rebuild:
         self.points_y = np.empty((n, proj.shape[1])) if proj is not None else None
         self.filled = 0  # snapshot rows copied so far
         self.builds: tuple[TreeBuild, ...] = ()
-        # units per change: the copy + build completes within ``spread`` changes
-        total = n + TreeBuild.total_work(n, index.leafsize) * (1 if proj is None else 2)
-        self.budget = -(-total // spread) if spread > 1 else np.inf
+        self.trees: tuple[KDTree, KDTree | None] | None = None
+        self.pos: list[np.ndarray] = []  # per tree: slot -> point of the new tree
+        self.final = 0  # rows whose slot and map entries are filled
+        n_trees = 1 if proj is None else 2
+        total = n + TreeBuild.total_work(n, index.leafsize) * n_trees + n
+        self.budget = -(-total // spread) if spread > 1 else np.inf  # done within spread
 
     @classmethod
     def start(cls, index: NeighbourIndex, spread: int) -> _Rebuild:
@@ -384,6 +404,7 @@ class _Rebuild:
     @property
     def nbytes(self) -> int:
         n = self.points.nbytes + (self.points_y.nbytes if self.points_y is not None else 0)
+        n += sum(p.nbytes for p in self.pos)
         return n + sum(b.nbytes - b.points.nbytes for b in self.builds)
 
     def _copy(self, rows: float) -> None:
@@ -394,7 +415,7 @@ class _Rebuild:
         if self.points_y is not None:
             self.points_y[a:e] = self.points[a:e] @ self.proj
         self.filled = e
-        if e == len(self.ids):
+        if e == len(self.ids) and not self.builds:
             leaf = self.index.leafsize
             self.builds = (TreeBuild(self.points, leaf),)
             if self.points_y is not None:
@@ -402,30 +423,39 @@ class _Rebuild:
 
     def fill_from(self, points: np.ndarray) -> None:
         """The snapshot rows given (a checkpoint), instead of copying them from memory."""
-        self.points[:] = points
+        self.points[: len(points)] = points
         if self.points_y is not None:
-            self.points_y[:] = points @ self.proj
+            self.points_y[: len(points)] = points @ self.proj
         self.filled = len(points)
         self._copy(0)
 
-    def advance(self, units: float | None = None) -> bool:
-        """One change's budget of work (or ``units``); True when the tree(s) are complete."""
-        units = self.budget if units is None else units
-        if self.filled < len(self.ids):
-            rows = min(units, len(self.ids) - self.filled)
-            self._copy(rows)
-            units -= rows
-        if not self.builds:
-            self._copy(0)
-        if self.filled < len(self.ids):
-            return False
-        return all([b.run(units) for b in self.builds])
-
-    def finish(self) -> tuple[KDTree, KDTree | None]:
-        if not self.builds:  # rows still to copy (or an empty snapshot)
-            self._copy(np.inf)
+    def _make_trees(self) -> None:
         trees = [b.finish() for b in self.builds]
-        return trees[0], (trees[1] if len(trees) > 1 else None)
+        self.trees = (trees[0], trees[1] if len(trees) > 1 else None)
+        self.pos = [np.full(self.index.memory.capacity, -1, np.int64) for _ in trees]
+
+    def _finalise(self, rows: float) -> None:
+        a = self.final
+        e = len(self.ids) if not np.isfinite(rows) else min(len(self.ids), a + int(rows))
+        for t, pos in zip(self.trees, self.pos, strict=False):
+            slots = self.ids[t.perm[a:e]]
+            t.slots[a:e] = slots
+            pos[slots] = np.arange(a, e)
+        self.final = e
+
+    def advance(self, units: float | None = None) -> bool:
+        """One change's budget of work (or ``units``), in the current phase; True when the
+        new tree(s) can be swapped in."""
+        units = self.budget if units is None else units
+        if self.filled < len(self.ids) or not self.builds:
+            self._copy(min(units, len(self.ids) - self.filled))
+            return False
+        if self.trees is None:
+            if all([b.run(units) for b in self.builds]):
+                self._make_trees()
+            return False
+        self._finalise(units)
+        return self.final == len(self.ids)
 
     def state_dict(self) -> dict:
         pts = self.points[: self.filled]
@@ -437,11 +467,16 @@ class _Rebuild:
             "build_births": self.births,
             "build_points": pts,
             "build_work": self.work,
+            "build_cut": self.cut,
+            "build_removed": np.array(self.removed, np.int64),
+            "build_final": self.final if self.trees is not None else -1,
         }
 
     @classmethod
     def from_state(cls, index: NeighbourIndex, s: dict, spread: int) -> _Rebuild:
-        b = cls(index, np.array(s["build_ids"], np.int64), np.array(s["build_births"]), spread)
+        ids, births = np.array(s["build_ids"], np.int64), np.array(s["build_births"], np.int64)
+        b = cls(index, ids, births, spread, cut=int(s["build_cut"]))
+        b.removed = [int(v) for v in s["build_removed"]]
         pts = np.array(s["build_points"], float).reshape(-1, index.memory.dim)
         b.points[: len(pts)] = pts
         if b.points_y is not None:
@@ -449,8 +484,11 @@ class _Rebuild:
         b.filled = len(pts)
         if b.filled == len(b.ids):
             b._copy(0)  # make the builds
-            for t, w in zip(b.builds, s["build_work"].tolist(), strict=True):
+            for t, w in zip(b.builds, np.asarray(s["build_work"]).tolist(), strict=True):
                 t.run(w)
+            if int(s["build_final"]) >= 0:
+                b._make_trees()
+                b._finalise(int(s["build_final"]))
         return b
 
 
