@@ -165,8 +165,7 @@ class NeighbourIndex:
         self.tree_ids = np.zeros(0, np.int64)  # snapshot: slot of each snapshot row
         self.slot_tree_pos = np.full(memory.capacity, -1, np.int64)  # slot -> tree point
         self.slot_tree_pos_y = np.full(memory.capacity, -1, np.int64)
-        self.pending: list[int] = []
-        self._pend: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # slots, z, y
+        self._pend = _Pending(memory.dim, memory.dim)  # instances added since the snapshot
         self.n_dead = 0
         self.rebuilds = 0
         self.projection: np.ndarray | None = None
@@ -178,6 +177,10 @@ class NeighbourIndex:
         z's first state_dims axes (then no second tree). Takes effect at the next rebuild."""
         self.projection = projection
         self.state_dims = state_dims
+        old = self._pend  # re-project the pending instances
+        y_dim = self.memory.dim if projection is None or state_dims else projection.shape[1]
+        self._pend = _Pending(self.memory.dim, y_dim)
+        self._pend.append(old.slots[: old.n], old.z[: old.n], self._y_of)
 
     @property
     def tree_points(self) -> np.ndarray:
@@ -213,8 +216,7 @@ class NeighbourIndex:
 
     def add(self, slots: np.ndarray) -> None:
         self._ensure()
-        self.pending.extend(int(s) for s in slots)
-        self._pend = None
+        self._pend.append(slots, self.memory.z[slots], self._y_of)
         self._changed()
 
     def remove(self, slots: np.ndarray) -> None:
@@ -231,8 +233,7 @@ class NeighbourIndex:
                 self.slot_tree_pos[s] = self.slot_tree_pos_y[s] = -1
                 self.n_dead += 1
             else:
-                self.pending.remove(s)
-                self._pend = None
+                self._pend.remove(s)
         self._changed()
 
     def _changed(self) -> None:
@@ -240,7 +241,7 @@ class NeighbourIndex:
         if self._build is not None:
             if self._build.advance():
                 self._swap(self._build)
-        elif len(self.pending) > self.rebuild_every or self.n_dead > self.rebuild_every:
+        elif self._pend.n > self.rebuild_every or self.n_dead > self.rebuild_every:
             self._build = _Rebuild.start(self, max(self.rebuild_every // 2, 1))
 
     def rebuild(self) -> None:
@@ -269,9 +270,7 @@ class NeighbourIndex:
                     p[s] = -1
         self.n_dead = len(b.removed)
         # pending keeps the instances born after the snapshot
-        pend = np.asarray(self.pending, np.int64)
-        self.pending = pend[self.memory.birth[pend] >= b.cut].tolist()
-        self._pend = None
+        self._pend.keep(self.memory.birth[self._pend.slots[: self._pend.n]] >= b.cut)
         self._build = None
         self.rebuilds += 1
 
@@ -283,16 +282,21 @@ class NeighbourIndex:
                 pos[:] = -1
                 pos[t.slots[t.live]] = np.flatnonzero(t.live)
 
+    @property
+    def pending(self) -> list[int]:
+        """Slots added since the snapshot (scanned by every query), oldest first."""
+        return self._pend.slots[: self._pend.n].tolist()
+
+    def _y_of(self, z: np.ndarray) -> np.ndarray:
+        if self.state_dims is None and self.projection is not None:
+            return z @ self.projection
+        return z
+
     def _pending(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Pending slots with their z and y (cached until the pending list changes)."""
-        if self._pend is None:
-            slots = np.asarray(self.pending, np.int64)
-            z = self.memory.z[slots]
-            y = z
-            if self.state_dims is None and self.projection is not None:
-                y = np.ascontiguousarray(z @ self.projection)
-            self._pend = (slots, z, y)
-        return self._pend
+        """Pending slots with their z and y (views, no copy)."""
+        p = self._pend
+        y = p.y[: p.n] if self.state_dims is None and self.projection is not None else p.z[: p.n]
+        return p.slots[: p.n], p.z[: p.n], y
 
     # ------------------------------------------------------------------ query
     def query(self, zq: np.ndarray, k: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -348,13 +352,13 @@ class NeighbourIndex:
         b.fill_from(pts)
         while not b.advance():
             pass
-        self.pending = []  # restored below
+        self._pend = _Pending(self.memory.dim, self._pend.y.shape[1])  # restored below
         self._swap(b)
         self.rebuilds -= 1
         if self.tree is not None:  # the saved tombstones
             self._set_live(np.array(s["tree_live"], np.bool_))
-        self.pending = [int(v) for v in s["pending"]]
-        self._pend = None
+        pend = np.array(s["pending"], np.int64)
+        self._pend.append(pend, self.memory.z[pend], self._y_of)
         self.n_dead = int(s["n_dead"])
         if "build_ids" in s:
             self._build = _Rebuild.from_state(self, s, max(self.rebuild_every // 2, 1))
@@ -363,6 +367,43 @@ class NeighbourIndex:
         alive[self.pending] = True
         if not np.array_equal(alive, self.memory.alive):
             raise ValueError("index does not cover exactly the alive instances")
+
+
+class _Pending:
+    """The pending instances as growable arrays (slots, z, y) in insertion order, so a query
+    scans them without building arrays per call."""
+
+    def __init__(self, dim: int, y_dim: int) -> None:
+        self.n = 0
+        self.slots = np.zeros(64, np.int64)
+        self.z = np.zeros((64, dim))
+        self.y = np.zeros((64, y_dim))
+
+    def append(self, slots: np.ndarray, z: np.ndarray, y_of) -> None:
+        m = len(slots)
+        if self.n + m > len(self.slots):
+            cap = max(2 * len(self.slots), self.n + m)
+            for name in ("slots", "z", "y"):
+                old = getattr(self, name)
+                new = np.zeros((cap, *old.shape[1:]), old.dtype)
+                new[: self.n] = old[: self.n]
+                setattr(self, name, new)
+        self.slots[self.n : self.n + m] = slots
+        self.z[self.n : self.n + m] = z
+        self.y[self.n : self.n + m] = y_of(z)
+        self.n += m
+
+    def remove(self, slot: int) -> None:
+        i = int(np.flatnonzero(self.slots[: self.n] == slot)[0])
+        for a in (self.slots, self.z, self.y):
+            a[i : self.n - 1] = a[i + 1 : self.n]  # keep the order
+        self.n -= 1
+
+    def keep(self, mask: np.ndarray) -> None:
+        k = int(np.count_nonzero(mask))
+        for a in (self.slots, self.z, self.y):
+            a[:k] = a[: self.n][mask]
+        self.n = k
 
 
 class _Rebuild:
