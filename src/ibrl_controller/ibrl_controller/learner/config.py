@@ -88,7 +88,7 @@ class LearnerConfig:
 
     # --- kd-tree (Section 1.4, Moore 1991) ---
     neighbour_search: str = "kdtree"  # kdtree | brute (reference / baseline)
-    rebuild_every: int = 2048  # insertions (or tombstones) between kd-tree rebuilds
+    rebuild_every: int = 512  # insertions (or tombstones) between kd-tree rebuilds
     leafsize: int = 16
 
     def __post_init__(self) -> None:

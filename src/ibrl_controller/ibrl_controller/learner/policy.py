@@ -53,23 +53,33 @@ class BeamSearch:
         self.centre = 0.5 * (q.action_high + q.action_low)
         self.last_candidates = 0  # diagnostics: candidate-set size of the last call
         self.capped = 0  # how often the candidate cap was hit
+        self._cache, self._cache_epoch = None, -1
 
     # ---------------------------------------------------------------- coordinates
     def to_unit(self, action: np.ndarray) -> np.ndarray:
-        return np.clip((action - self.centre) / self.half, -1.0, 1.0)
+        return np.minimum(np.maximum((action - self.centre) / self.half, -1.0), 1.0)  # clip
 
     def from_unit(self, ua: np.ndarray) -> np.ndarray:
-        return np.clip(self.centre + self.half * ua, self.q.action_low, self.q.action_high)
+        a = np.maximum(self.centre + self.half * ua, self.q.action_low)
+        return np.minimum(a, self.q.action_high)
+
+    def _action_part(self) -> tuple[np.ndarray, np.ndarray]:
+        """(la, z offset of the centre action), fixed between re-indexes (cached per epoch)."""
+        q, ds = self.q, self.q.state_dim
+        if self._cache_epoch != q.z_epoch or self._cache is None:
+            L, sc = q.metric.L, q.scaler
+            u_c = (self.centre - sc.offset[ds:]) / sc.scale[ds:]
+            self._cache = (L[:, ds:] * (self.half / sc.scale[ds:]), L[:, ds:] @ u_c)
+            self._cache_epoch = q.z_epoch
+        return self._cache
 
     # ---------------------------------------------------------------- candidates
     def candidates(self, state: np.ndarray) -> Candidates:
         q, cfg = self.q, self.q.cfg
         ds = q.state_dim
-        L = q.metric.L
         u_s = (state - q.scaler.offset[:ds]) / q.scaler.scale[:ds]
-        u_c = (self.centre - q.scaler.offset[ds:]) / q.scaler.scale[ds:]
-        la = L[:, ds:] * (self.half / q.scaler.scale[ds:])
-        zs = L[:, :ds] @ u_s + L[:, ds:] @ u_c
+        la, z_centre = self._action_part()
+        zs = q.metric.L[:, :ds] @ u_s + z_centre
         ids, complete = q.index.candidates(zs, cfg.tau_k, cfg.candidate_cap)
         zc = q.memory.z[ids]
         if not complete:
