@@ -192,10 +192,10 @@ class SizeBound:
         """Replace instances i and j by one at their midpoint with the mean value."""
         q, mem = self.q, self.q.memory
         pair = np.array([i, j], np.int64)
-        x_new = mem.x[pair].mean(axis=0, keepdims=True)
-        q_new = mem.q[:, pair].mean(axis=1, keepdims=True)
-        visits = mem.visits[pair].sum(keepdims=True)
-        last = int(mem.last_used[pair].max())
+        x_new = ((mem.x[i] + mem.x[j]) / 2.0)[None]  # = mean of the pair, bit for bit
+        q_new = ((mem.q[:, i] + mem.q[:, j]) / 2.0)[:, None]
+        visits = np.array([mem.visits[i] + mem.visits[j]])
+        last = int(max(mem.last_used[i], mem.last_used[j]))
         q.remove_instances(pair)
         slot = q._store(x_new, q_new, visits, last, enforce=False)  # finite by construction
         self.merges += 1

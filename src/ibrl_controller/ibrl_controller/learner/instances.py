@@ -83,6 +83,8 @@ class InstanceMemory:
     ) -> np.ndarray:
         """Store m instances (rows of x, z; q is (n_tables, m)); returns their slots."""
         m = len(x)
+        if m == 1:
+            return self._add_one(x[0], z[0], q[:, 0], visits[0], stamp)
         self.reserve(m)
         n_free = min(m, len(self.free))
         slots = [self.free.pop() for _ in range(n_free)]
@@ -101,6 +103,28 @@ class InstanceMemory:
         self.score_version[slots] += 1
         self.count += m
         return slots
+
+    def _add_one(self, x, z, q, visits, stamp: int) -> np.ndarray:
+        """add for one instance, with scalar indexing (the per-step case)."""
+        self.reserve(1)
+        if self.free:
+            s = self.free.pop()
+        else:
+            s = self.high
+            self.high += 1
+        self.x[s], self.z[s] = x, z
+        self.q[:, s] = q
+        self.visits[s] = visits
+        birth = self.next_birth
+        self.birth[s] = birth
+        self.recent[birth % _RECENT] = s
+        self.next_birth += 1
+        self.last_used[s] = stamp
+        self.alive[s] = True
+        self.score[s], self.dirty[s] = np.inf, True
+        self.score_version[s] += 1
+        self.count += 1
+        return np.array([s], np.int64)
 
     def born_since(self, cut: int) -> np.ndarray | None:
         """Alive slots whose instance was born at or after birth stamp ``cut`` (None if the
