@@ -223,3 +223,23 @@ def test_incremental_rebuild_work_per_change_is_bounded():
         ref[ref > 4.0] = np.inf
         assert np.allclose(d2, ref, rtol=1e-12)
     assert changes <= 40 + 1 + 40 // 2 + 5  # started after rebuild_every, done within spread
+
+
+def test_njit_falls_back_to_in_memory_compilation_without_a_cache_location(monkeypatch):
+    import numba
+
+    from ibrl_controller.learner import _jit
+
+    real = numba.njit
+
+    def no_locator(*args, cache=False, **kw):  # what numba raises with no writable location
+        if cache:
+            raise RuntimeError("cannot cache function 'add_one': no locator available for file")
+        return real(*args, cache=cache, **kw)
+
+    monkeypatch.setattr(numba, "njit", no_locator)
+    with pytest.warns(UserWarning, match="numba cache unavailable"):
+        add_one = _jit.njit(lambda x: x + 1)
+    assert add_one(41) == 42
+    monkeypatch.setenv("IBRL_NO_NUMBA_CACHE", "1")  # forced: no attempt, no warning
+    assert _jit.njit(lambda x: 2 * x)(21) == 42
