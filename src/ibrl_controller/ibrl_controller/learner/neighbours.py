@@ -1,15 +1,16 @@
 """Exact neighbour search over the changing instance set (Section 1.4: kd-trees, Moore 1991).
 
 Neighbours of a query z are the instances within the kernel width tau_k, capped at the k
-nearest, in whitened coordinates (Euclidean = kernel metric). The index is a scipy cKDTree over
-a snapshot of the instances, plus
+nearest, in whitened coordinates (Euclidean = kernel metric). The index is a compiled kd-tree
+(kdtree.py) over a snapshot of the instances, plus
 
 * a brute-force scan of the few instances added since the snapshot ("pending"), and
-* tombstones: removed/merged instances stay in the tree but are filtered out (in_tree False),
+* tombstones: removed/merged instances stay in the tree but are skipped (slot -1),
 
-rebuilt every ``rebuild_every`` insertions or tombstones, so the cost per step is bounded
-(amortised) and answers equal a brute-force scan exactly. Values Q_i live outside the index:
-TD updates never touch it. ``BruteIndex`` is the reference / baseline (scan everything).
+re-indexed after ``rebuild_every`` insertions or tombstones by an incremental build spread
+over the following changes, so the cost per step is bounded (not just amortised) and answers
+equal a brute-force scan exactly. Values Q_i live outside the index: TD updates never touch
+it. ``BruteIndex`` is the reference / baseline (numpy scan of everything).
 """
 
 from __future__ import annotations
