@@ -92,6 +92,9 @@ def _finish_kernel(zq, cand, z, k, r2):
     return ids, d2
 
 
+BUILD_SPREAD = 0.5  # an incremental rebuild is done within this fraction of rebuild_every changes
+
+
 class BruteIndex:
     """Reference: scan every alive instance for every query."""
 
@@ -173,6 +176,10 @@ class NeighbourIndex:
         self.state_dims: int | None = None  # y-distance = z-distance over z[:state_dims]
         self._build: _Rebuild | None = None
 
+    def _spread(self) -> int:
+        """Changes over which an incremental rebuild is spread."""
+        return max(int(self.rebuild_every * BUILD_SPREAD), 1)
+
     def set_projection(self, projection: np.ndarray | None, state_dims: int | None = None):
         """Set the candidate projection (d, d_y); ``state_dims``: the projection keeps exactly
         z's first state_dims axes (then no second tree). Takes effect at the next rebuild."""
@@ -243,7 +250,7 @@ class NeighbourIndex:
             if self._build.advance():
                 self._swap(self._build)
         elif self._pend.n > self.rebuild_every or self.n_dead > self.rebuild_every:
-            self._build = _Rebuild.start(self, max(self.rebuild_every // 2, 1))
+            self._build = _Rebuild.start(self, self._spread())
 
     def rebuild(self) -> None:
         """New snapshot of all alive instances, built now (after z changed, or on demand)."""
@@ -362,7 +369,7 @@ class NeighbourIndex:
         self._pend.append(pend, self.memory.z[pend], self._y_of)
         self.n_dead = int(s["n_dead"])
         if "build_ids" in s:
-            self._build = _Rebuild.from_state(self, s, max(self.rebuild_every // 2, 1))
+            self._build = _Rebuild.from_state(self, s, self._spread())
         alive = np.zeros(self.memory.capacity, bool)
         alive[self.tree_ids[self.tree_live]] = True
         alive[self.pending] = True
