@@ -120,3 +120,28 @@ def test_corrupt_truncated_and_wrong_version_are_refused(tmp_path):
         np.savez(p, **a2)
         with pytest.raises(CheckpointError, match=reason):
             IBRLLearner.load(p)
+
+
+def test_loaded_full_sigma_learner_has_complete_candidate_sets(tmp_path):
+    """The candidate projection follows the loaded Sigma (it used to stay the initial one's,
+    so after a load with a learned full Sigma the beam search missed real neighbours)."""
+    cfg = LearnerConfig(
+        max_instances=300, tau_d=0.05, bandwidth=0.2, sigma_mode="full",
+        metric_commit_every=150, metric_commit_tol=0.0, sigma_lr=1.0,
+    )  # fmt: skip
+    ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=3)
+    rng = np.random.default_rng(0)
+    s = np.zeros(2)
+    ag.begin_episode()
+    for _ in range(600):
+        a = ag.step(s, -float(s @ s))
+        s = np.clip(0.9 * s + 0.3 * a[0] + rng.normal(0, 0.2, 2), -1, 1)
+    assert np.any(ag.q.metric.L[:2, 2:])  # Sigma couples state and action: a rotated y
+    ag.save(tmp_path / "full.npz")
+    bg = IBRLLearner.load(tmp_path / "full.npz")
+    for _ in range(50):
+        st = rng.uniform(-1, 1, 2)
+        cand = bg.q.search.candidates(st)
+        for act in np.linspace(-1, 1, 5):
+            ids, _ = bg.q.neighbours(np.array([[*st, act]]))
+            assert set(ids[0][ids[0] >= 0]) <= set(cand.ids)

@@ -160,9 +160,15 @@ def test_mark_dirty_kernel_equals_unique_of_clean_alive_slots():
     assert np.array_equal(d, dirty | np.isin(np.arange(50), expect))
 
 
-@pytest.mark.parametrize("phase", ["copy", "build"])
-def test_checkpoint_mid_rebuild_continues_identically(tmp_path, phase):
-    cfg = LearnerConfig(max_instances=300, rebuild_every=64, tau_d=0.05, bandwidth=0.2)
+@pytest.mark.parametrize("phase,sigma_mode", [("copy", "diagonal"), ("build", "diagonal"),
+                                              ("build", "full")])  # fmt: skip
+def test_checkpoint_mid_rebuild_continues_identically(tmp_path, phase, sigma_mode):
+    # full: Sigma commits make L non-diagonal, so candidates need the second tree (over y)
+    metric = {"metric_commit_every": 150, "metric_commit_tol": 0.0, "sigma_lr": 1.0}
+    cfg = LearnerConfig(
+        max_instances=300, rebuild_every=64, tau_d=0.05, bandwidth=0.2, sigma_mode=sigma_mode,
+        **(metric if sigma_mode == "full" else {}),
+    )
     ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=3)
     rng = np.random.default_rng(0)
 
@@ -186,6 +192,7 @@ def test_checkpoint_mid_rebuild_continues_identically(tmp_path, phase):
             break
     b = ag.q.index._build
     assert b is not None  # in the middle of copying the snapshot / building the tree
+    assert (b.points_y is not None) == (sigma_mode == "full")  # full: a second tree (over y)
     assert (0 < b.filled < len(b.ids)) if phase == "copy" else (b.work.sum() > 0)
     path = tmp_path / "mid.npz"
     ag.save(path)

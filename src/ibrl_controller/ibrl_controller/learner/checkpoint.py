@@ -182,6 +182,8 @@ def load_learner(path: str | Path) -> IBRLLearner:
         q.memory.load_state_dict(_collect("memory", arrays, values))
         q.scaler.load_state_dict(_collect("scaler", arrays, values))
         q.metric.load_state_dict(_collect("metric", arrays, values))
+        # the candidate projection follows the loaded Sigma (it was the initial one's)
+        q.index.set_projection(q._projection(), q._state_block())
         q.index.load_state_dict(_collect("index", arrays, values))
         q.size_bound.load_state_dict(_collect("size_bound", arrays, values))
         qm = meta["q"]
