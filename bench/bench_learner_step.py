@@ -77,6 +77,41 @@ def memory_per_instance(learner: IBRLLearner) -> float:
     return b / mem.count
 
 
+def headless_training(trials: int) -> str:
+    """Steps/s of training.train on the default task (oval, 25 m/s, seed 0), as the headless
+    figure of bench/bench_stack.py: one warm-up trial, then ``trials`` counted trials."""
+    repo = Path(__file__).resolve().parents[1]
+    sys.path.insert(0, str(repo / "src" / "highway_sim"))
+    from highway_sim.schedule import TrialSchedule
+    from highway_sim.simulator import SimConfig, Simulator
+    from ibrl_controller.controller import ControllerCore, load_controller_config
+    from ibrl_controller.training import train
+
+    config = load_controller_config(repo / "config" / "ibrl_controller.yaml", {"seed": 0})
+    core = ControllerCore(config)
+    sim = Simulator(SimConfig(track="oval", speed=25.0, max_trial_time=10.0, seed=0))
+    schedule = TrialSchedule.of(["oval"], [25.0])
+    train(sim, core, schedule, 1)  # warm-up
+    step, learner_cpu = core.step, [0.0]
+
+    def timed_step(*a, **kw):
+        c0 = time.process_time()
+        out = step(*a, **kw)
+        learner_cpu[0] += time.process_time() - c0
+        return out
+
+    core.step = timed_step
+    c0, w0 = time.process_time(), time.perf_counter()
+    records = train(sim, core, schedule, trials, first_trial=1)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    steps = sum(r.summary.steps for r in records)
+    return (
+        f"headless training, {trials} trials, {steps} steps, {core.learner.q.count} instances: "
+        f"{steps / wall:,.0f} steps/s wall, {steps / cpu:,.0f} steps per CPU-second, "
+        f"ControllerCore.step {1e3 * learner_cpu[0] / steps:.3f} ms CPU per step"
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 50000, 100000])
@@ -91,7 +126,16 @@ def main() -> None:
         action="store_true",
         help="time with the thread's CPU clock instead of wall-clock",
     )
+    ap.add_argument(
+        "--headless-training",
+        type=int,
+        metavar="TRIALS",
+        help="instead: training speed on the default task (as bench/bench_stack.py)",
+    )
     args = ap.parse_args()
+    if args.headless_training:
+        print(headless_training(args.headless_training))
+        return
     global CLOCK
     if args.cpu_time:
         CLOCK = time.thread_time
