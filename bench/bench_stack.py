@@ -16,9 +16,11 @@ Realtime: the simulator at 20 Hz (dt 0.05, mode realtime) as a process, the cont
 in this process (its ring buffer of latencies, state received -> command published, is read
 directly): p50 / p99 over --realtime-seconds.
 
-Headless: training.train with the same seed and trials, learning on: the same trajectory step
-for step (the stack is deterministic), so its CPU time in ControllerCore.step is the
-learner's share of the controller process's CPU per step; the rest is ROS and the node.
+Headless: training.train with the same seed and trials, learning on: the same trajectory
+step for step (the stack is deterministic), so its CPU time in ControllerCore.step is the
+learner's share of the controller process's CPU per step; the rest is ROS and the node. Then
+the same trials once more with prioritized sweeping at config/planner.yaml's budget
+(PlanningController, as `--planner` composes it): steps/s and CPU per step.
 
 Prints figures; asserts nothing.
 """
@@ -152,6 +154,31 @@ def bench_realtime(args) -> dict:
             "p99": float(np.percentile(lat, 99)), "max": float(lat.max())}  # fmt: skip
 
 
+def bench_headless_planning(args) -> dict:
+    """Headless training with prioritized sweeping at the default budget (config/planner.yaml),
+    the same seed and trials: steps/s and CPU per step of PlanningController.step."""
+    from highway_sim.schedule import TrialSchedule
+    from highway_sim.simulator import SimConfig, Simulator
+    from ibrl_controller.controller import ControllerCore, load_controller_config
+    from ibrl_controller.planning import PlannerConfig, PlanningController
+    from ibrl_controller.training import train
+
+    config = load_controller_config(REPO / "config" / "ibrl_controller.yaml", {"seed": args.seed})
+    agent = PlanningController.build(
+        ControllerCore(config), PlannerConfig.from_yaml(REPO / "config" / "planner.yaml")
+    )
+    sim = Simulator(SimConfig(track=args.track, speed=args.speed,
+                              max_trial_time=args.trial_time, seed=args.seed))  # fmt: skip
+    schedule = TrialSchedule.of([args.track], [args.speed])
+    train(sim, agent, schedule, 1)
+    c0 = time.process_time()
+    records = train(sim, agent, schedule, args.trials, first_trial=1)
+    cpu = time.process_time() - c0
+    steps = sum(r.summary.steps for r in records)
+    return {"steps_per_s": steps / sum(r.wall_time for r in records),
+            "cpu_ms": 1e3 * cpu / steps, "strategy": agent.planner.cfg.strategy}  # fmt: skip
+
+
 def bench_headless(args) -> dict:
     from highway_sim.schedule import TrialSchedule
     from highway_sim.simulator import SimConfig, Simulator
@@ -211,6 +238,9 @@ def main() -> None:
     if not args.skip_headless:
         hl = bench_headless(args)
         rows.append(("headless training (no ROS)", f"{hl['steps_per_s']:,.0f} steps/s", "-"))
+        hp = bench_headless_planning(args)
+        rows.append((f"headless training + {hp['strategy']} (config/planner.yaml budget)",
+                     f"{hp['steps_per_s']:,.0f} steps/s ({hp['cpu_ms']:.2f} ms CPU/step)", "-"))
     if not args.skip_realtime:
         rt = bench_realtime(args)
         figure = (

@@ -25,6 +25,8 @@ highway_sim_node:
     max_acceleration: 3.0      # [m/s^2]
     wheelbase: 2.8             # [m] W of the simple model
     vehicle_params_file: ""    # complex-model parameters; "" = built-in defaults (= config/vehicle_complex.yaml)
+    scenario: ""               # traffic for vehicle tracking (docs/traffic.md): a config/scenarios name
+                               #   (steady, sinusoidal, braking, oval_traffic) or .yaml; "" = no traffic
     # ---- the node's own parameters (highway_sim_node; the core ignores them) ----
     mode: "lockstep"           # lockstep: step on each answered state (deterministic, as fast as the
                                #   controller); realtime: step every dt of wall time with the latest command

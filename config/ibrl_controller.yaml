@@ -14,6 +14,7 @@ ibrl_controller_node:
     steering_range: 0.05           # [rad] half-range of the learned steering action
     max_steering: 0.15             # [rad] limit of published steering commands
     throttle: "speed_controller"   # speed_controller | learned
+    steering: "learned"            # learned | handcoded (the lane keeper steers; vehicle tracking, docs/traffic.md)
     acceleration_range: 2.0        # [m/s^2] half-range of a learned acceleration
     speed_gain: 0.5                # [1/s] P gain of the speed controller
     min_acceleration: -8.0         # [m/s^2]

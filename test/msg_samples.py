@@ -24,6 +24,8 @@ MESSAGE_TYPES = [
     "LearnerStats",
     "PlannerStats",
     "Road",
+    "Tracking",
+    "Traffic",
 ]
 
 _SCALARS = {

@@ -62,3 +62,52 @@ def test_figure4_smoke_writes_plot_table_and_data(tmp_path):
     for s in (0, 1):
         learn, ref = by[("model_free", s)]["trials"], by[("handcoded", s)]["trials"]
         assert [(t["track"], t["speed"]) for t in learn] == [(t["track"], t["speed"]) for t in ref]
+
+
+TABLE1 = ROOT / "bench" / "experiments" / "table1.py"
+
+
+def test_table1_smoke_complex_dynamics_per_cell(tmp_path):
+    """table1.py --smoke: prioritized sweeping and model-free IBRL, one learner per cell, on the
+    complex dynamics; the hand-coded controller on the same training trials."""
+    proc = subprocess.run(
+        [sys.executable, str(TABLE1), "--smoke", "--out-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        cwd=ROOT,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    png, md, raw = (tmp_path / f"table1_complex.{ext}" for ext in ("png", "md", "json"))
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+    rows = [r for r in _table_rows(md.read_text()) if r[0] != "---"]
+    controllers = {"hand-coded (feed-forward + PD)", "IBRL + prioritized sweeping",
+                   "model-free IBRL"}  # fmt: skip
+    assert {(r[0], r[1], r[3]) for r in rows} == {
+        (t, v, c) for t, v in (("oval", "25"), ("winding_highway", "45")) for c in controllers
+    }
+    for r in rows:
+        assert len(r) == 10
+        assert float(r[4]) < 0.0 and float(r[6]) < 0.0  # rewards are costs
+        for share in (r[5], r[7], r[8]):
+            assert 0 <= int(share.rstrip("%")) <= 100
+    # 45 m/s on the curved highway needs 0.9 g in its tightest curve (docs/simulator.md)
+    assert {r[2] for r in rows if r[0] == "winding_highway"} == {"0.90"}
+
+    data = json.loads(raw.read_text())
+    assert data["args"]["dynamics"] == "complex"
+    runs = data["runs"]
+    assert sorted((r["name"], r["cell"], r["seed"]) for r in runs) == sorted(
+        (n, c, s)
+        for n in ("handcoded", "model_free", "prioritized_sweeping")
+        for c in ("oval@25", "winding_highway@45")
+        for s in (0, 1)
+    )
+    by = {(r["name"], r["cell"], r["seed"]): r for r in runs}
+    for (name, cell, _seed), r in by.items():
+        assert [t["trial"] for t in r["trials"]] == [1, 2, 3]
+        assert {f"{t['track']}@{t['speed']:g}" for t in r["trials"]} == {cell}
+        assert len(r["final"]) == 1
+        if name == "prioritized_sweeping":
+            assert set(r["planner"]) == {"updates", "skipped", "model_error"}

@@ -70,6 +70,21 @@ def test_save_load_identical_and_continues_identically(tmp_path, policy, estimat
     bg.q.check_consistency()
 
 
+@pytest.mark.parametrize("steps", [0, 1, 40])
+def test_save_load_before_the_first_index_snapshot(tmp_path, steps):
+    """A young learner (fewer changes than rebuild_every: the kd-tree snapshot is still empty,
+    every instance is pending) round-trips too; the controller node checkpoints such ones."""
+    ag = IBRLLearner(2, [-1.0], [1.0], LearnerConfig(rebuild_every=512), seed=3)
+    run(ag, np.random.default_rng(2), steps)
+    assert len(ag.q.index.tree_ids) == 0
+    ag.save(tmp_path / "young.npz")
+    bg = IBRLLearner.load(tmp_path / "young.npz")
+    x = np.random.default_rng(1).uniform(-1, 1, (40, 3))
+    assert bg.q.count == ag.q.count and np.array_equal(ag.q.predict(x), bg.q.predict(x))
+    a1, a2 = (run(g, np.random.default_rng(5), 30) for g in (ag, bg))
+    assert np.array_equal(a1, a2)
+
+
 def test_atomic_save_keeps_previous_file_on_failure(tmp_path, monkeypatch):
     ag = trained()
     path = tmp_path / "learner.npz"

@@ -44,6 +44,8 @@ def test_observation_is_plain_floats_and_consistent():
             assert all(type(x) is float for x in v)
         elif f.name in ("trial", "step"):
             assert type(v) is int
+        elif f.name == "tracking":
+            assert v is None  # no traffic scenario (docs/traffic.md)
         elif f.name not in ("track", "dynamics"):
             assert type(v) is float, f.name
     assert abs(obs.lateral_offset) <= 0.5 and abs(obs.heading_error) <= 0.02

@@ -247,6 +247,8 @@ def test_web_viewer_serves_on_localhost_only(run):
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+    # the process we hold is the server itself (no wrapper left running it as an orphan)
+    assert _listen_addresses(web_port) == set() and _listen_addresses(grpc_port) == set()
 
 
 def test_convert_rejects_a_non_rrd_output(run, tmp_path):

@@ -15,13 +15,16 @@ Outputs (in --out-dir, default docs/img):
                        trials to reach 1.5x and 3x the hand-coded cost
   figure4_simple.json  every trial of every run (the raw data behind both)
 
-    .venv/bin/python bench/experiments/figure4.py                 # 3 seeds x 120 trials, 7-15 min
+    .venv/bin/python bench/experiments/figure4.py                 # model-free, 3 seeds x 120 trials
+    .venv/bin/python bench/experiments/figure4.py --learners model_free prioritized_sweeping
     .venv/bin/python bench/experiments/figure4.py --smoke         # < 1 min
     .venv/bin/python bench/experiments/figure4.py --seeds 2 --trials 60 -p steering_range=0.05
 
-Learners are built by a factory (LEARNERS: name -> (seed, args) -> Learner); a planning
-strategy plugs in as another entry (e.g. `--planner prioritized_sweeping` adding a factory
-that wraps the core in ibrl_controller.planning.PlanningController).
+Learners are built by a factory (LEARNERS: name -> (seed, args) -> Learner): `model_free` is
+the controller core alone; `prioritized_sweeping`, `dyna`, `forward`, `backward` wrap the same
+core in ibrl_controller.planning.PlanningController with config/planner.yaml (`-P name=value`
+overrides), the planner working on the core's own learner between control steps. Every trial
+records the worker's CPU time, so the cost of planning per trial is measured in the same run.
 """
 
 from __future__ import annotations
@@ -60,20 +63,51 @@ class Learner:
 
     agent: object
     core: object
+    planner: object = None  # ibrl_controller.planning.Planner, for the planning strategies
 
     def count(self) -> int:
         return int(self.core.learner.q.count)
 
+    def stats(self) -> dict:
+        """The planner's counters at the end of training (empty for model-free)."""
+        if self.planner is None:
+            return {}
+        s = self.planner.stats
+        return dict(updates=int(s.updates), skipped=int(s.skipped),
+                    model_error=float(s.model_error))  # fmt: skip
 
-def model_free(seed: int, args: argparse.Namespace) -> Learner:
-    """Model-free IBRL (Section 1): the controller core, from scratch."""
+
+def _core(seed: int, args: argparse.Namespace):
     from ibrl_controller.controller import ControllerCore, load_controller_config
 
     config = load_controller_config(args.config, parse_overrides(args.param))
     config.seed = seed
     config.mode = "learn"
-    core = ControllerCore(config)
+    return ControllerCore(config)
+
+
+def model_free(seed: int, args: argparse.Namespace) -> Learner:
+    """Model-free IBRL (Section 1): the controller core, from scratch."""
+    core = _core(seed, args)
     return Learner(core, core)
+
+
+def planning(strategy: str) -> Callable[[int, argparse.Namespace], Learner]:
+    """Model-based IBRL (Section 2, Figure 2): the same controller core from scratch, plus a
+    planner (config/planner.yaml + `-P` overrides, strategy and seed replaced) that learns the
+    DBN model and runs its value-propagation budget after every control step, on the core's
+    own learner (PlanningController, the order the ROS nodes run in)."""
+
+    def build(seed: int, args: argparse.Namespace) -> Learner:
+        from ibrl_controller.planning import PlannerConfig, PlanningController
+
+        overrides = {**parse_overrides(args.planner_param), "strategy": strategy, "seed": seed}
+        ctl = PlanningController.build(
+            _core(seed, args), PlannerConfig.from_yaml(args.planner_config, overrides)
+        )
+        return Learner(ctl, ctl.core, ctl.planner)
+
+    return build
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -89,15 +123,28 @@ def parse_overrides(items: list[str]) -> dict:
     return out
 
 
-LEARNERS: dict[str, Callable[[int, argparse.Namespace], Learner]] = {"model_free": model_free}
-LABELS = {"model_free": "model-free IBRL", "handcoded": "hand-coded (feed-forward + PD)"}
+PLANNING = ("prioritized_sweeping", "dyna", "forward", "backward")
+LEARNERS: dict[str, Callable[[int, argparse.Namespace], Learner]] = {
+    "model_free": model_free,
+    **{name: planning(name) for name in PLANNING},
+}
+LABELS = {
+    "model_free": "model-free IBRL",
+    "prioritized_sweeping": "IBRL + prioritized sweeping",
+    "dyna": "IBRL + Dyna",
+    "forward": "IBRL + forward search",
+    "backward": "IBRL + backward search",
+    "handcoded": "hand-coded (feed-forward + PD)",
+}
 
 
 # ---- one run -------------------------------------------------------------------------------
 def _sim(args, track: str, speed: float, seed: int):
     from highway_sim.simulator import SimConfig, Simulator
 
-    cfg = SimConfig(track=track, speed=speed, dynamics="simple", max_trial_time=args.trial_time)
+    cfg = SimConfig(
+        track=track, speed=speed, dynamics=args.dynamics, max_trial_time=args.trial_time
+    )
     return Simulator(cfg, seed=seed)
 
 
@@ -110,6 +157,7 @@ def _trial_rows(args, agent, seed: int, n: int, report=None, label="") -> list[d
     rows = []
     for i in range(n):
         track, speed = schedule.trial(i)
+        cpu = time.process_time()  # this worker process only: immune to the other jobs
         s = run_trial(sim, agent, track, speed)
         rows.append(
             dict(
@@ -118,6 +166,8 @@ def _trial_rows(args, agent, seed: int, n: int, report=None, label="") -> list[d
                 speed=speed,
                 reward=s.total_reward,
                 off_road=s.termination_reason == "off_road",
+                steps=s.steps,
+                cpu=time.process_time() - cpu,
             )
         )
         if report is not None:
@@ -125,18 +175,27 @@ def _trial_rows(args, agent, seed: int, n: int, report=None, label="") -> list[d
     return rows
 
 
-def evaluate_greedy(args, agent, cells) -> dict[str, float]:
-    """Mean reward per cell over args.eval_trials fixed-seed trials, no learning."""
+def evaluate_trials(args, agent, cells) -> dict[str, list[dict]]:
+    """args.eval_trials fixed-seed trials per cell (the same start offsets for every agent and
+    seed): reward and whether it left the road, per trial. The agent is not changed here; a
+    learner must be in evaluate mode (greedy, no learning)."""
     from ibrl_controller.training import run_trial
 
     out = {}
     for track, speed in cells:
         sim = _sim(args, track, speed, EVAL_SEED)
-        rewards = [
-            run_trial(sim, agent, track, speed).total_reward for _ in range(args.eval_trials)
+        summaries = [run_trial(sim, agent, track, speed) for _ in range(args.eval_trials)]
+        out[f"{track}@{speed:g}"] = [
+            dict(reward=s.total_reward, off_road=s.termination_reason == "off_road")
+            for s in summaries
         ]
-        out[f"{track}@{speed:g}"] = float(np.mean(rewards))
     return out
+
+
+def evaluate_greedy(args, agent, cells) -> dict[str, float]:
+    """Mean reward per cell over args.eval_trials fixed-seed trials, no learning."""
+    trials = evaluate_trials(args, agent, cells)
+    return {key: float(np.mean([t["reward"] for t in ts])) for key, ts in trials.items()}
 
 
 def _handcoded():
@@ -148,7 +207,7 @@ def _handcoded():
 def run_one(job: tuple) -> dict:
     """Train learner `name` with `seed`; the hand-coded controller on the same trials."""
     name, seed, args, queue = job
-    report = None if queue is None else (lambda *m: queue.put(m))
+    report = lambda *m: queue.put(m)  # noqa: E731
     t0 = time.perf_counter()
     if name == "handcoded":
         rows = _trial_rows(args, _handcoded(), seed, args.trials)
@@ -160,7 +219,13 @@ def run_one(job: tuple) -> dict:
     cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
     final = evaluate_greedy(args, learner.core, _cells(args))
     return dict(
-        name=name, seed=seed, trials=rows, final=final, wall=wall, instances=learner.count()
+        name=name,
+        seed=seed,
+        trials=rows,
+        final=final,
+        wall=wall,
+        instances=learner.count(),
+        planner=learner.stats(),
     )
 
 
@@ -270,7 +335,16 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
             "schedule cycle) is within it. Training trials include exploration. "
             f"Off-road trials per seed: {off}; last off-road trial per seed: {last_off}. "
             f"Instances at the end: {[r['instances'] for r in runs]}. "
-            f"Wall time per seed: {[round(r['wall']) for r in runs]} s.",
+            f"Wall time per seed: {[round(r['wall']) for r in runs]} s; CPU time per training "
+            f"trial (median, per seed): {[_cpu_per_trial(r) for r in runs]} s (hand-coded: "
+            f"{[_cpu_per_trial(r) for r in ref_by_seed.values()]} s)."
+            + (
+                " Planner: updates per seed "
+                f"{[r['planner']['updates'] for r in runs]}, skipped (no support) "
+                f"{[r['planner']['skipped'] for r in runs]}."
+                if runs and runs[0].get("planner")
+                else ""
+            ),
             "",
         ]
         info.update(
@@ -282,6 +356,12 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
         )
         summary["learners"][name] = info
     return "\n".join(lines), summary
+
+
+def _cpu_per_trial(run: dict) -> float:
+    """Median CPU seconds per trial of a run (its worker process alone; nan: not recorded)."""
+    cpu = [t["cpu"] for t in run["trials"] if "cpu" in t]
+    return round(float(np.median(cpu)), 2) if cpu else math.nan
 
 
 def _band(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -334,7 +414,7 @@ def plot(results: list[dict], args, path: Path) -> None:
     ax.set_ylabel("cost per trial = -reward")
     bx.set_ylabel("cost / hand-coded cost\n(last schedule cycle, same trials)")
     ax.set_title(
-        f"Lane following, simple dynamics; {'/'.join(args.tracks)} x "
+        f"Lane following, {args.dynamics} dynamics; {'/'.join(args.tracks)} x "
         f"{'/'.join(f'{v:g}' for v in args.speeds)} m/s cycled, {args.trial_time:g} s trials\n"
         "training trials (with exploration), mean over seeds, 95% band, unsmoothed",
         fontsize=10,
@@ -348,6 +428,30 @@ def plot(results: list[dict], args, path: Path) -> None:
 
 
 # ---- main ----------------------------------------------------------------------------------
+def run_parallel(worker, jobs: list[tuple], workers: int, total: int, trials: int) -> list:
+    """worker((*job, queue)) for every job on a spawn pool of `workers` processes, in order,
+    one job at a time per process; progress lines from the (label, seed, trial, reward)
+    messages a worker puts on the queue (every trials/10 trials of each run)."""
+    ctx = get_context("spawn")
+    queue = ctx.Manager().Queue()
+    t0, done = time.perf_counter(), 0
+    with ctx.Pool(min(workers, len(jobs))) as pool:
+        pending = pool.map_async(worker, [(*job, queue) for job in jobs], chunksize=1)
+        while not pending.ready() or not queue.empty():
+            try:
+                label, seed, trial, reward = queue.get(timeout=0.5)
+            except Exception:  # queue.Empty (the manager's proxy raises the stdlib one)
+                continue
+            done += 1
+            if trial % max(1, trials // 10) == 0 or trial == trials:
+                print(
+                    f"  [{done:5d}/{total}] {label} seed {seed} trial {trial:4d} "
+                    f"reward {reward:9.4f}  {time.perf_counter() - t0:6.0f} s",
+                    flush=True,
+                )
+        return pending.get()
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--seeds", type=int, default=3, help="number of seeds (0..n-1)")
@@ -356,6 +460,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--tracks", nargs="+", default=list(TRACKS))
     p.add_argument("--speeds", nargs="+", type=float, default=list(SPEEDS))
     p.add_argument("--eval-trials", type=int, default=2, help="greedy trials per cell at the end")
+    p.add_argument("--dynamics", default="simple", choices=["simple", "complex"])
     p.add_argument("--learners", nargs="+", default=["model_free"], choices=sorted(LEARNERS))
     p.add_argument("--config", default=str(ROOT / "config" / "ibrl_controller.yaml"))
     p.add_argument(
@@ -366,6 +471,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         metavar="NAME=VALUE",
         help="controller override (learner.<key> for the learner)",
     )
+    p.add_argument("--planner-config", default=str(ROOT / "config" / "planner.yaml"))
+    p.add_argument(
+        "-P",
+        "--planner-param",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="planner override (PlannerConfig field), for the planning learners",
+    )
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
@@ -374,6 +488,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     if args.smoke:
         args.seeds, args.trials, args.trial_time = 2, 4, 8.0
         args.tracks, args.speeds, args.eval_trials = ["oval", "winding"], [25.0], 1
+    args.stem = f"figure4_{args.dynamics}"  # output file names
     if args.seeds < 1 or args.trials < 1 or args.workers < 1 or args.eval_trials < 1:
         p.error("--seeds, --trials, --workers and --eval-trials must be >= 1")
     return args
@@ -385,34 +500,20 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if args.replot:
         saved = json.loads(Path(args.replot).read_text(encoding="utf-8"))
-        for key in ("trials", "tracks", "speeds", "trial_time", "learners"):
-            setattr(args, key, saved["args"][key])
-        plot(saved["runs"], args, out / "figure4_simple.png")
+        for key in ("trials", "tracks", "speeds", "trial_time", "learners", "dynamics", "stem"):
+            setattr(args, key, saved["args"].get(key, getattr(args, key)))
+        plot(saved["runs"], args, out / f"{args.stem}.png")
         return 0
-    ctx = get_context("spawn")
-    queue = ctx.Manager().Queue()
-    jobs = [(name, s, args, queue) for name in args.learners for s in range(args.seeds)]
-    jobs += [("handcoded", s, args, None) for s in range(args.seeds)]
+    t0 = time.perf_counter()
+    # the longest runs (planning) first, one job at a time per worker: the pool balances
+    order = sorted(args.learners, key=lambda n: n == "model_free")
+    jobs = [(name, s, args) for name in order for s in range(args.seeds)]
+    jobs += [("handcoded", s, args) for s in range(args.seeds)]
     total = len(args.learners) * args.seeds * args.trials
-    t0, done, results = time.perf_counter(), 0, []
     print(
         f"figure4: {len(jobs)} runs on {args.workers} workers, {total} learning trials", flush=True
     )
-    with ctx.Pool(min(args.workers, len(jobs))) as pool:
-        pending = pool.map_async(run_one, jobs)
-        while not pending.ready() or not queue.empty():
-            try:
-                name, seed, trial, reward = queue.get(timeout=0.5)
-            except Exception:  # queue.Empty (the manager's proxy raises the stdlib one)
-                continue
-            done += 1
-            if trial % max(1, args.trials // 10) == 0 or trial == args.trials:
-                print(
-                    f"  [{done:5d}/{total}] {name} seed {seed} trial {trial:4d} "
-                    f"reward {reward:9.4f}  {time.perf_counter() - t0:6.0f} s",
-                    flush=True,
-                )
-        results = pending.get()
+    results = run_parallel(run_one, jobs, args.workers, total, args.trials)
     table, summary = analyse(results, args)
     header = (
         f"Command: `.venv/bin/python bench/experiments/figure4.py "
@@ -420,8 +521,8 @@ def main(argv=None) -> int:
         f"Wall time: {time.perf_counter() - t0:.0f} s, {args.workers} workers. "
         f"Date: {time.strftime('%Y-%m-%d')}.\n\n"
     )
-    (out / "figure4_simple.md").write_text(header + table + "\n", encoding="utf-8")
-    (out / "figure4_simple.json").write_text(
+    (out / f"{args.stem}.md").write_text(header + table + "\n", encoding="utf-8")
+    (out / f"{args.stem}.json").write_text(
         json.dumps(
             dict(args={k: v for k, v in vars(args).items()}, summary=summary, runs=results),
             indent=1,
@@ -429,9 +530,9 @@ def main(argv=None) -> int:
         ),
         encoding="utf-8",
     )
-    plot(results, args, out / "figure4_simple.png")
+    plot(results, args, out / f"{args.stem}.png")
     print(table)
-    print(f"wrote {out / 'figure4_simple.png'}, {out / 'figure4_simple.md'}, .json")
+    print(f"wrote {out / args.stem}.png, .md, .json")
     return 0
 
 

@@ -20,6 +20,7 @@ setup(
         "console_scripts": [
             "highway_sim_node = highway_sim.sim_node:main",
             "handcoded_controller_node = highway_sim.handcoded_node:main",
+            "tracking_controller_node = highway_sim.traffic.tracking_node:main",
         ],
     },
 )

@@ -15,6 +15,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/LearnerStats.msg"
   "msg/PlannerStats.msg"
   "msg/Road.msg"
+  "msg/Tracking.msg"
+  "msg/Traffic.msg"
   "srv/ResetTrial.srv"
   DEPENDENCIES std_msgs
 )

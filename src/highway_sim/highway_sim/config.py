@@ -57,6 +57,11 @@ class SimConfig:
     vehicle_params_file: str = _f(
         "", "complex-model YAML (config/vehicle_complex.yaml); '' = defaults"
     )
+    # traffic (docs/traffic.md): opt-in; '' = lane following alone, as in Section 3
+    scenario: str = _f(
+        "", "traffic scenario for vehicle tracking: a config/scenarios name or a .yaml path "
+        "(its track, speed and max_trial_time replace those above); '' = no traffic"
+    )
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "preview_distance", tuple(float(d) for d in self.preview_distance))
@@ -82,6 +87,8 @@ class SimConfig:
             raise ValueError(
                 f"SimConfig.dynamics: unknown {self.dynamics!r}; valid: {', '.join(DYNAMICS_NAMES)}"
             )
+        if not isinstance(self.scenario, str):
+            raise ValueError(f"SimConfig.scenario must be a string, got {self.scenario!r}")
         if not isinstance(self.track, str) or not self.track:
             raise ValueError(f"SimConfig.track must be a track name or path, got {self.track!r}")
         if any(not math.isfinite(d) or d < 0.0 for d in self.preview_distance):

@@ -52,11 +52,8 @@ class HandcodedControllerNode(Node):
             return
         obs = ros_convert.observation_from_msgs(parts.state, parts.lane)
         steering, acceleration = self.controllers[obs.dynamics].command(obs)
-        cmd = VehicleCommand(trial=obs.trial, step=obs.step)
-        cmd.header = parts.state.header
-        cmd.steering_angle, cmd.acceleration = float(steering), float(acceleration)
-        self.last_command = cmd
-        self.pub.publish(cmd)
+        self.last_command = ros_convert.command_msg(parts.state, steering, acceleration)
+        self.pub.publish(self.last_command)
 
 
 def main(argv: list[str] | None = None) -> int:

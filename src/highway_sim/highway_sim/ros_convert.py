@@ -15,22 +15,37 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 
 from highway_sim.simulator import SimConfig
-from ibrl_msgs.msg import LaneGeometry, Reward, Road, TrialResult, VehicleState
+from ibrl_msgs.msg import (
+    LaneGeometry,
+    Reward,
+    Road,
+    Tracking,
+    Traffic,
+    TrialResult,
+    VehicleCommand,
+    VehicleState,
+)
 
 __all__ = [
     "Clock",
     "LaneGeometry",
     "Reward",
     "Road",
+    "Tracking",
+    "Traffic",
     "TrialResult",
+    "VehicleCommand",
     "VehicleState",
     "clock_msg",
+    "command_msg",
     "core_parameter_defaults",
     "descriptor",
     "lane_msg",
     "reward_msg",
     "road_msg",
     "state_msg",
+    "tracking_msg",
+    "traffic_msg",
     "trial_result_msg",
 ]
 
@@ -122,18 +137,72 @@ def road_msg(sim, spacing: float, t: float) -> Road:
     return msg
 
 
+def command_msg(state: VehicleState, steering: float, acceleration: float) -> VehicleCommand:
+    """The command answering `state`: same (trial, step) and header stamp (lockstep pairing)."""
+    cmd = VehicleCommand(trial=state.trial, step=state.step)
+    cmd.header = state.header
+    cmd.steering_angle, cmd.acceleration = float(steering), float(acceleration)
+    return cmd
+
+
 def clock_msg(t: float) -> Clock:
     return Clock(clock=stamp(t))
 
 
-def observation_from_msgs(state: VehicleState, lane: LaneGeometry):
+def tracking_msg(obs, t: float) -> Tracking:
+    """The gap to the lead of a traffic scenario's Observation (obs.tracking)."""
+    tr = obs.tracking
+    msg = Tracking(trial=obs.trial, step=obs.step, lead_id=tr.lead_id)
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    for f in dataclasses.fields(tr):
+        if f.name != "lead_id":
+            setattr(msg, f.name, float(getattr(tr, f.name)))
+    return msg
+
+
+def tracking_from_msg(msg: Tracking):
+    """The inverse of tracking_msg: a TrackingObservation (floats bit for bit)."""
+    from highway_sim.traffic.tracking import TrackingObservation
+
+    return TrackingObservation(**{f.name: getattr(msg, f.name)
+                                  for f in dataclasses.fields(TrackingObservation)})  # fmt: skip
+
+
+def traffic_msg(sim, t: float) -> Traffic:
+    """Every vehicle of the simulator's scenario: entry 0 the controlled vehicle, then the
+    lead, then the IDM traffic (ids 0, 1, 2, ...)."""
+    obs, w, sc = sim.observation, sim.traffic, sim.scenario
+    poses = w.poses()
+    n = w.n + 1
+    msg = Traffic(trial=obs.trial, step=obs.step)
+    msg.header.stamp, msg.header.frame_id = stamp(t), FRAME
+    msg.id = list(range(n))
+    msg.role = [Traffic.ROLE_EGO, Traffic.ROLE_LEAD] + [Traffic.ROLE_IDM] * (n - 2)
+    msg.lane = [int(sc.ego_lane)] + [int(v) for v in w.lane]
+    msg.x = [float(obs.x), *poses[:, 0].tolist()]
+    msg.y = [float(obs.y), *poses[:, 1].tolist()]
+    msg.heading = [float(obs.heading), *poses[:, 2].tolist()]
+    msg.speed = [float(obs.speed), *w.v.tolist()]
+    msg.acceleration = [float(obs.acceleration), *w.acc.tolist()]
+    msg.arc_length = [float(obs.arc_length), *w.s.tolist()]
+    msg.length = [float(sc.length)] * n
+    msg.width = [float(sc.width)] * n
+    return msg
+
+
+def observation_from_msgs(
+    state: VehicleState, lane: LaneGeometry, tracking: Tracking | None = None
+):
     """Rebuild the core's Observation from the two messages of one step (the inverse of
-    state_msg + lane_msg), so controllers run the same code through ROS as headless."""
+    state_msg + lane_msg; + tracking_msg in a traffic scenario), so controllers run the same
+    code through ROS as headless."""
     from highway_sim.simulator import Observation
 
     values = {}
     for f in dataclasses.fields(Observation):
-        if f.name == "time":
+        if f.name == "tracking":
+            values["tracking"] = None if tracking is None else tracking_from_msg(tracking)
+        elif f.name == "time":
             values["time"] = state.trial_time
         elif f.name in ("preview_distance", "preview_curvature"):
             values[f.name] = tuple(float(v) for v in getattr(lane, f.name))

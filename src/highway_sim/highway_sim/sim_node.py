@@ -1,7 +1,8 @@
 """highway_sim_node: the simulator core behind ROS 2 topics (a thin adapter).
 
 Publishes  /vehicle/state, /lane/geometry, /sim/reward, /sim/trial_result, /sim/road
-           (latched), /clock (when publish_clock)
+           (latched), /clock (when publish_clock); with a traffic scenario (parameter
+           `scenario`, docs/traffic.md) also /sim/tracking and /sim/traffic every step
 Subscribes /vehicle/command
 Serves     /sim/reset
 
@@ -122,6 +123,10 @@ class HighwaySimNode(Node):
         params = self._declare_parameters()
         self.options = NodeOptions(**{n: params[n] for n in NODE_PARAMETERS})
         config = sim_config_from_params(params)
+        if config.scenario:  # its track / speed / trial length (the core applies it too)
+            from highway_sim.traffic.scenario import apply_scenario, load_scenario
+
+            config = apply_scenario(config, load_scenario(config.scenario))
         self.schedule = self.options.schedule(config.track, config.speed, config.seed)
         self.mode = self.options.mode
         self.max_trials = self.options.max_trials
@@ -138,6 +143,12 @@ class HighwaySimNode(Node):
             ros_convert.TrialResult, "/sim/trial_result", STATE_QOS
         )
         self.pub_road = self.create_publisher(ros_convert.Road, "/sim/road", LATCHED_QOS)
+        self.pub_tracking = self.pub_traffic = None  # traffic scenarios only
+        if config.scenario:
+            self.pub_tracking = self.create_publisher(
+                ros_convert.Tracking, "/sim/tracking", STATE_QOS
+            )
+            self.pub_traffic = self.create_publisher(ros_convert.Traffic, "/sim/traffic", STATE_QOS)
         self.pub_clock = None
         if self.options.publish_clock:
             self.pub_clock = self.create_publisher(ros_convert.Clock, "/clock", STATE_QOS)
@@ -198,6 +209,9 @@ class HighwaySimNode(Node):
         obs, t = self.observation, self.sim_time
         self.pub_state.publish(ros_convert.state_msg(obs, t))
         self.pub_lane.publish(ros_convert.lane_msg(obs, t))
+        if self.pub_tracking is not None:
+            self.pub_tracking.publish(ros_convert.tracking_msg(obs, t))
+            self.pub_traffic.publish(ros_convert.traffic_msg(self.sim, t))
         if self.pending_reward is not None:
             reward, terminal, truncated = self.pending_reward
             self.pub_reward.publish(ros_convert.reward_msg(obs, reward, terminal, truncated, t))

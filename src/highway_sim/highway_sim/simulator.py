@@ -9,6 +9,11 @@ arc length) and scores the step:
 
 A trial ends when the car leaves the road ('off_road'), when max_trial_time has been simulated
 ('timeout', also when an open track runs out), or when reset() interrupts it ('reset').
+
+With SimConfig.scenario set (opt-in; docs/traffic.md) the car shares a multi-lane road with a
+lead vehicle and IDM traffic: each Observation carries its gap to the lead (`tracking`), the
+reward adds the tracking term, and a collision ends the trial ('collision', its penalty), as
+does falling too far behind the lead ('lost_lead').
 """
 
 from __future__ import annotations
@@ -29,6 +34,7 @@ from highway_sim.dynamics import DYNAMICS_NAMES, ComplexParams, make_dynamics
 from highway_sim.task import TrialStats, TrialSummary, lane_reward
 from highway_sim.track import Track
 from highway_sim.track_library import resolve_track
+from highway_sim.traffic.tracking import TrackingObservation, TrackingStats, tracking_reward
 
 __all__ = [
     "Observation",
@@ -41,6 +47,8 @@ __all__ = [
 ]
 
 REASON_TIMEOUT, REASON_OFF_ROAD, REASON_RESET = "timeout", "off_road", "reset"
+REASON_COLLISION = "collision"  # traffic scenarios only (docs/traffic.md)
+REASON_LOST_LEAD = "lost_lead"  # traffic scenarios only: fell max_gap_error behind the lead
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +78,8 @@ class Observation:
     preview_curvature: tuple[float, ...]  # [1/m] at each preview distance
     target_speed: float  # [m/s]
     dynamics: str
+    # traffic scenarios only: the gap to the lead (highway_sim.traffic.tracking); else None
+    tracking: TrackingObservation | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,6 +98,12 @@ class Simulator:
         self.config = config or SimConfig()
         if seed is not None:
             self.config = self.config.replace(seed=seed)
+        self.scenario = None  # traffic: opt-in through config.scenario (docs/traffic.md)
+        if self.config.scenario:
+            from highway_sim.traffic.scenario import apply_scenario, load_scenario
+
+            self.scenario = load_scenario(self.config.scenario)
+            self.config = apply_scenario(self.config, self.scenario)
         self._seeds = np.random.default_rng(self.config.seed)  # draws each trial's seed
         self._tracks: dict[str, Track] = {}
         self._vehicle = (
@@ -96,6 +112,12 @@ class Simulator:
             else ComplexParams()
         )
         self.track = self._get_track(self.config.track)
+        self.traffic = None
+        self.tracking_stats: TrackingStats | None = None
+        if self.scenario is not None:
+            from highway_sim.traffic.world import TrafficWorld
+
+            self.traffic = TrafficWorld(self.scenario, self.track)
         self.dynamics = make_dynamics(self.config.dynamics, self._params(self.config.dynamics))
         self.speed = self.config.speed
         self.trial = -1
@@ -152,6 +174,9 @@ class Simulator:
             )
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
             raise ValueError(f"reset: 'seed' must be an int >= 0, got {seed!r}")
+        if self.scenario is not None and track is not None and track != self.scenario.track:
+            raise ValueError(f"reset: scenario {self.scenario.name!r} runs on track "
+                             f"{self.scenario.track!r}, not {track!r}")  # fmt: skip
         new_track = self._get_track(track) if track is not None else self.track  # may raise
 
         self.end_trial(REASON_RESET)
@@ -195,10 +220,15 @@ class Simulator:
         self._stats = TrialStats(
             self.trial, tr.name, self.dynamics.name, self.speed, trial_seed, cfg.dt
         )
-        self._obs = self._observe(st, proj)
+        tracking = None
+        if self.traffic is not None:
+            self.traffic.reset(proj.s)
+            self.tracking_stats = TrackingStats()
+            tracking = self.traffic.observe(proj.s, st.speed)
+        self._obs = self._observe(st, proj, tracking)
         self.active = True
 
-    def _observe(self, st, proj) -> Observation:
+    def _observe(self, st, proj, tracking: TrackingObservation | None = None) -> Observation:
         cfg, tr = self.config, self.track
         s = proj.s
         return Observation(
@@ -225,6 +255,7 @@ class Simulator:
             tuple([tr.curvature_at(s + d) for d in cfg.preview_distance]),
             self.speed,
             self.dynamics.name,
+            tracking,
         )
 
     # ----- stepping ---------------------------------------------------------------------------
@@ -245,6 +276,8 @@ class Simulator:
             raise RuntimeError("Simulator.step: no running trial; call reset()")
         steering, acceleration, clamped = self.clamp(float(steering), float(acceleration))
         cfg, tr = self.config, self.track
+        if self.traffic is not None:  # from the state at the step's start, like the car
+            self.traffic.step(cfg.dt, self._s, self.dynamics.state.speed)
         self.dynamics.step(steering, acceleration, cfg.dt)
         st = self.dynamics.state
         proj = tr.project(st.x, st.y, s_hint=self._s, heading=st.heading)
@@ -254,15 +287,27 @@ class Simulator:
         self._s = proj.s
         self._step += 1
         y, e = proj.lateral_offset, proj.heading_error
-        reason = None
+        reason, tracking = None, None
+        if self.traffic is not None:
+            tracking = self.traffic.observe(proj.s, st.speed)
+            self.tracking_stats.add(tracking, st.acceleration)
         if abs(y) > cfg.road_half_width:
             reward, reason = cfg.off_road_penalty, REASON_OFF_ROAD
+        elif self.traffic is not None and self.traffic.collides(proj.s, y):
+            reward, reason = self.scenario.tracking.collision_penalty, REASON_COLLISION
+            self.tracking_stats.collided = True
+        elif tracking is not None and tracking.gap_error > self.scenario.tracking.max_gap_error:
+            reward, reason = self.scenario.tracking.lost_penalty, REASON_LOST_LEAD
+            self.tracking_stats.lost = True
         else:
             reward = lane_reward(y, e, cfg.dt, cfg.heading_weight)
+            if tracking is not None:  # docs/traffic.md: r = r_tracking + r_lane
+                reward += tracking_reward(self.scenario.tracking, tracking, st.acceleration,
+                                          cfg.dt)  # fmt: skip
             if self._step >= self._max_steps or (not tr.closed and proj.s >= tr.length):
                 reason = REASON_TIMEOUT
         self._stats.add(reward, y, ds)
-        obs = self._obs = self._observe(st, proj)
+        obs = self._obs = self._observe(st, proj, tracking)
         summary = None
         if reason is not None:
             self.active = False

@@ -21,23 +21,28 @@ class StepParts:
     state: object = None
     lane: object = None
     reward: object = None
+    tracking: object = None  # /sim/tracking, in a traffic scenario (docs/traffic.md)
 
-    def complete(self, step: int, require_reward: bool) -> bool:
+    def complete(self, step: int, require_reward: bool, require_tracking: bool = False) -> bool:
         has_reward = self.reward is not None or step == 0 or not require_reward
-        return self.state is not None and self.lane is not None and has_reward
+        has_tracking = self.tracking is not None or not require_tracking
+        return self.state is not None and self.lane is not None and has_reward and has_tracking
 
 
 class StepSynchronizer:
     """Collects parts; `add(kind, msg)` returns the StepParts of a step that just completed."""
 
-    def __init__(self, require_reward: bool = True, max_pending: int = 64):
+    def __init__(
+        self, require_reward: bool = True, max_pending: int = 64, require_tracking: bool = False
+    ):
         self.require_reward = require_reward  # a hand-coded controller needs no reward
+        self.require_tracking = require_tracking  # a vehicle-tracking controller needs the gap
         self.max_pending = max_pending
         self._pending: OrderedDict[tuple[int, int], StepParts] = OrderedDict()
         self.last_completed: tuple[int, int] | None = None
 
     def add(self, kind: str, msg) -> StepParts | None:
-        if kind not in ("state", "lane", "reward"):
+        if kind not in ("state", "lane", "reward", "tracking"):
             raise ValueError(f"unknown part {kind!r}")
         key = (int(msg.trial), int(msg.step))
         if self.last_completed is not None and key <= self.last_completed:
@@ -48,7 +53,7 @@ class StepSynchronizer:
         setattr(parts, kind, msg)
         while len(self._pending) > self.max_pending:
             self._pending.popitem(last=False)
-        if not parts.complete(key[1], self.require_reward):
+        if not parts.complete(key[1], self.require_reward, self.require_tracking):
             return None
         self.last_completed = key
         for older in [k for k in self._pending if k <= key]:

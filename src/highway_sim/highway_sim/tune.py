@@ -80,12 +80,18 @@ def hill_climb(
     step: float = 0.3,
     min_step: float = 0.01,
     log: Callable[[str], None] = print,
+    names: Sequence[str] = TUNED,
 ) -> tuple[HandcodedGains, Evaluation]:
+    """`initial` is any frozen dataclass of gains; `names` the fields searched (default: the
+    hand-coded controller's; highway_sim.classic's controllers pass their own)."""
     best, best_eval = initial, score(initial)
-    log(f"start  {_fmt(best)}  objective {best_eval.objective:.5f} fails {best_eval.failures}")
+    log(
+        f"start  {_fmt(best, names)}  objective {best_eval.objective:.5f} "
+        f"fails {best_eval.failures}"
+    )
     for r in range(rounds):
         improved = False
-        for name in TUNED:
+        for name in names:
             for factor in (1.0 + step, 1.0 / (1.0 + step)):
                 value = getattr(best, name) * factor
                 if name == "preview_time" and value == 0.0:
@@ -95,8 +101,8 @@ def hill_climb(
                 if ev.objective > best_eval.objective:
                     best, best_eval, improved = cand, ev, True
         log(
-            f"round {r:2d} step {step:.3f}  {_fmt(best)}  objective {best_eval.objective:.5f} "
-            f"fails {best_eval.failures}"
+            f"round {r:2d} step {step:.3f}  {_fmt(best, names)}  "
+            f"objective {best_eval.objective:.5f} fails {best_eval.failures}"
         )
         if not improved:
             step *= 0.5
@@ -105,8 +111,8 @@ def hill_climb(
     return best, best_eval
 
 
-def _fmt(g: HandcodedGains) -> str:
-    return " ".join(f"{k}={getattr(g, k):.4g}" for k in TUNED)
+def _fmt(g, names: Sequence[str] = TUNED) -> str:
+    return " ".join(f"{k}={getattr(g, k):.4g}" for k in names)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

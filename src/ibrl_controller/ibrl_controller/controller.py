@@ -12,6 +12,10 @@ Action parametrisation (`steering_reference`):
                to learn the feedback part. Both are measured in docs/results.md.
 Throttle (`throttle`): held by a P speed controller (the paper's lane-following learner
 controls only the steering), or learned as a second action dimension.
+Steering (`steering`): learned (above), or held by the hand-coded lane keeper
+(highway_sim.handcoded) so that only the acceleration is learned: the vehicle-tracking task
+of docs/traffic.md (steering handcoded + throttle learned: a 1-D action, the acceleration;
+both learned: the 2-D action [steering, acceleration] with the learner's 2-D beam search).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ class ControllerConfig:
     steering_range: float = 0.05  # [rad] half-range of the learned steering action
     max_steering: float = 0.15  # [rad] limit of the published steering command
     throttle: str = "speed_controller"  # speed_controller | learned
+    steering: str = "learned"  # learned | handcoded (the lane keeper; needs throttle learned)
     acceleration_range: float = 2.0  # [m/s^2] half-range of a learned acceleration
     speed_gain: float = 0.5  # [1/s] P gain of the speed controller
     min_acceleration: float = -8.0  # [m/s^2] limit of the published acceleration
@@ -60,6 +65,7 @@ class ControllerConfig:
             "mode": ("learn", "evaluate"),
             "steering_reference": ("none", "feedforward"),
             "throttle": ("speed_controller", "learned"),
+            "steering": ("learned", "handcoded"),
         }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
@@ -75,6 +81,8 @@ class ControllerConfig:
         g = self.speed_gain
         if isinstance(g, bool) or not isinstance(g, int | float) or not math.isfinite(g) or g < 0:
             raise ValueError(f"speed_gain={g!r}: must be a finite number >= 0")
+        if self.steering == "handcoded" and self.throttle != "learned":
+            raise ValueError("steering='handcoded' needs throttle='learned' (nothing to learn)")
         if not self.min_acceleration <= 0.0 <= self.max_acceleration:
             raise ValueError("need min_acceleration <= 0 <= max_acceleration")
         FeatureMap(self.features)  # validates the names
@@ -108,15 +116,20 @@ class ControllerCore:
         self.learner = learner
         # previews the features and the feed-forward read: an observation with fewer is refused
         previews = [int(n.rsplit("_", 1)[1]) for n in config.features if n.startswith("preview_")]
-        if config.steering_reference == "feedforward":
+        if config.steering_reference == "feedforward" and config.steering == "learned":
             previews.append(config.feedforward_preview)
         self.previews_needed = max(previews, default=-1) + 1
         self.last_state: np.ndarray | None = None
         self.last_action: np.ndarray | None = None
         self.last_command = (0.0, 0.0)
+        self.lane_keeper = None
+        if config.steering == "handcoded":
+            from highway_sim.handcoded import HandcodedController
+
+            self.lane_keeper = HandcodedController()  # tuned gains of the obs' dynamics
 
     def action_box(self) -> tuple[np.ndarray, np.ndarray]:
-        half = [self.cfg.steering_range]
+        half = [self.cfg.steering_range] if self.cfg.steering == "learned" else []
         if self.cfg.throttle == "learned":
             half.append(self.cfg.acceleration_range)
         half = np.array(half)
@@ -163,6 +176,8 @@ class ControllerCore:
 
     def command_from_action(self, obs, action: np.ndarray) -> tuple[float, float]:
         cfg = self.cfg
+        if self.lane_keeper is not None:  # the action is the acceleration alone
+            return self.clamp(self.lane_keeper.command(obs)[0], float(action[0]))
         steering = float(action[0])
         if cfg.steering_reference == "feedforward":
             steering += self.feedforward(obs)

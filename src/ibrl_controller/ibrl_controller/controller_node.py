@@ -1,6 +1,8 @@
 """ibrl_controller_node: the IBRL controller as a ROS 2 node (a thin adapter).
 
-Subscribes /vehicle/state, /lane/geometry, /sim/reward; pairs them per (trial, step);
+Subscribes /vehicle/state, /lane/geometry, /sim/reward (and /sim/tracking when the features
+read the gap to a lead vehicle, or steering is 'handcoded': docs/traffic.md); pairs them per
+(trial, step);
 runs ControllerCore.step (the learning step of Figure 1, or the greedy policy in evaluate
 mode); publishes /vehicle/command, /ibrl/transition (for the planner) and /ibrl/stats.
 
@@ -32,11 +34,13 @@ from highway_sim.ros_params import declare_dataclass, read_dataclass
 from highway_sim.sim_node import STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_controller.controller import NODE_PARAMETERS, ControllerConfig, ControllerCore
+from ibrl_controller.features import TRACKING_FEATURES
 from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig
 from ibrl_msgs.msg import (
     LaneGeometry,
     LearnerStats,
     Reward,
+    Tracking,
     Transition,
     VehicleCommand,
     VehicleState,
@@ -92,7 +96,11 @@ class IBRLControllerNode(Node):
             self.q_views = QViews(self.core, self.node_params["rerun_q_path"],
                                   int(self.node_params["rerun_q_period"]))  # fmt: skip
 
-        self.sync = StepSynchronizer()
+        # vehicle tracking: the step also waits for /sim/tracking (the gap to the lead)
+        self.tracking = self.config.steering == "handcoded" or bool(
+            set(self.config.features) & set(TRACKING_FEATURES)
+        )
+        self.sync = StepSynchronizer(require_tracking=self.tracking)
         self.last_command: VehicleCommand | None = None
         self.current_trial: int | None = None
         self.trials_seen = 0
@@ -109,6 +117,8 @@ class IBRLControllerNode(Node):
         self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
         self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
         self.create_subscription(Reward, "/sim/reward", self._on_reward, STATE_QOS)
+        if self.tracking:
+            self.create_subscription(Tracking, "/sim/tracking", self._on_tracking, STATE_QOS)
         self.create_timer(min(0.1, self.node_params["state_timeout"] / 2), self._watchdog)
         self._prev_state: np.ndarray | None = None
         self._prev_action: np.ndarray | None = None
@@ -148,6 +158,9 @@ class IBRLControllerNode(Node):
     def _on_reward(self, msg: Reward) -> None:
         self._take("reward", msg, _reward_problem(msg))
 
+    def _on_tracking(self, msg: Tracking) -> None:
+        self._take("tracking", msg, _tracking_problem(msg))
+
     def _take(self, kind: str, msg, problem: str) -> None:
         if problem:
             self.rejected += 1
@@ -174,7 +187,7 @@ class IBRLControllerNode(Node):
 
     # ---- the control step ------------------------------------------------------------
     def _control(self, parts) -> None:
-        obs = ros_convert.observation_from_msgs(parts.state, parts.lane)
+        obs = ros_convert.observation_from_msgs(parts.state, parts.lane, parts.tracking)
         if obs.trial != self.current_trial:
             self.current_trial = obs.trial
             self.core.begin_trial()
@@ -206,18 +219,17 @@ class IBRLControllerNode(Node):
             self._publish_stats(parts.state)
 
     def _publish_command(self, state: VehicleState, steering: float, acceleration: float):
-        cmd = VehicleCommand(trial=state.trial, step=state.step)
-        cmd.header = state.header
-        cmd.steering_angle, cmd.acceleration = steering, acceleration
-        self.last_command = cmd
-        self.pub_command.publish(cmd)
+        self.last_command = ros_convert.command_msg(state, steering, acceleration)
+        self.pub_command.publish(self.last_command)
         received = self._state_received
         if received is not None and received[0] == (state.trial, state.step):
             self.latencies.append((time.time_ns() - received[1]) * 1e-9)
 
     def _publish_transition(self, parts, reward: float, terminal: bool) -> None:
         state, action = self.core.last_state, self.core.last_action
-        if self.node_params["publish_transitions"] and self._prev_state is not None:
+        # built and sent only when someone listens (planner, recorder): saves a message per step
+        listened = self.pub_transition.get_subscription_count() > 0
+        if self.node_params["publish_transitions"] and listened and self._prev_state is not None:
             msg = Transition(trial=parts.state.trial, reward=reward, terminal=terminal)
             msg.header = parts.state.header
             msg.state = self._prev_state.tolist()
@@ -309,6 +321,14 @@ def _lane_problem(msg: LaneGeometry) -> str:
     return ""
 
 
+def _tracking_problem(msg: Tracking) -> str:
+    """Non-finite gap data never reaches the learner (docs/traffic.md)."""
+    fields = ("gap", "relative_speed", "lead_speed", "lead_acceleration", "desired_gap",
+              "gap_error", "time_gap", "standstill_distance")  # fmt: skip
+    bad = [f for f in fields if not math.isfinite(getattr(msg, f))]
+    return f"non-finite {', '.join(bad)}" if bad else ""
+
+
 def _reward_problem(msg: Reward) -> str:
     if not math.isfinite(msg.reward):
         return f"reward={msg.reward}"
@@ -330,7 +350,7 @@ def make_nodes(args) -> list:
 
     from ibrl_controller.planner_node import make_planner_node
 
-    action_names = ["steering"] + (
+    action_names = (["steering"] if controller.config.steering == "learned" else []) + (
         ["acceleration"] if controller.config.throttle == "learned" else []
     )
     # the planner's model is over the controller's state features, whatever they are

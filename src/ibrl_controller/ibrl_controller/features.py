@@ -20,6 +20,10 @@ import numpy as np
 # (config/handcoded.yaml: 1.167 / 0.1657 = 7.04 m), so one feature orders states the way a PD
 # law does and the kernel can be narrow along it and wide across it.
 LOOKAHEAD_DISTANCE = 7.0
+# [m] the same ratio for the complex car's gains (handcoded._COMPLEX_GAINS: 0.3446 / 0.02391 =
+# 14.4 m): with its steering lag no fixed gain on the 7 m point keeps the complex car on the oval
+# at 25 m/s, on the 14.4 m point one does (docs/results.md, "Table 1").
+LOOKAHEAD_DISTANCE_COMPLEX = 14.4
 
 
 @dataclass(frozen=True)
@@ -31,9 +35,9 @@ class Feature:
     fn: Callable
 
 
-def _lookahead(obs) -> float:
+def _lookahead(obs, distance: float = LOOKAHEAD_DISTANCE) -> float:
     """xi = y + d sin(e): where the car would be d metres ahead on its current heading."""
-    return obs.lateral_offset + LOOKAHEAD_DISTANCE * math.sin(obs.heading_error)
+    return obs.lateral_offset + distance * math.sin(obs.heading_error)
 
 
 def _signed_sqrt(v: float) -> float:
@@ -43,6 +47,18 @@ def _signed_sqrt(v: float) -> float:
 def _preview(i: int) -> Callable:
     def fn(obs) -> float:
         return obs.preview_curvature[i]
+
+    return fn
+
+
+def _tracking(name: str) -> Callable:
+    """A field of the observation's TrackingObservation (traffic scenarios, docs/traffic.md)."""
+
+    def fn(obs) -> float:
+        if obs.tracking is None:
+            raise ValueError(f"feature {name!r} needs a lead vehicle: run a traffic scenario "
+                             "(simulator parameter 'scenario')")  # fmt: skip
+        return getattr(obs.tracking, name)
 
     return fn
 
@@ -75,10 +91,26 @@ FEATURES: dict[str, Feature] = {
                 "sign(xi) sqrt(|xi|) of lookahead_offset xi: the same kernel width is a fine "
                 "resolution near the lane centre (0.6 cm at 0) and a coarse one far off it",
                 lambda o: _signed_sqrt(_lookahead(o))),
+        Feature("lookahead_offset_long_sqrt", "m^0.5", (-0.7, 0.7),
+                f"sign(xi) sqrt(|xi|), xi = y + {LOOKAHEAD_DISTANCE_COMPLEX:g} m sin(e): the "
+                "look-ahead point of the complex car's hand-coded gains",
+                lambda o: _signed_sqrt(_lookahead(o, LOOKAHEAD_DISTANCE_COMPLEX))),
         Feature("steering_angle", "rad", (-0.1, 0.1), "actual road-wheel angle (actuator lag)",
                 lambda o: o.steering_angle),
+        # vehicle tracking (docs/traffic.md)
+        Feature("gap_error", "m", (-20.0, 20.0), "gap to the lead minus the desired gap "
+                "g0 + T v", _tracking("gap_error")),
+        Feature("relative_speed", "m/s", (-5.0, 5.0), "lead speed minus own speed",
+                _tracking("relative_speed")),
+        Feature("gap", "m", (0.0, 80.0), "bumper-to-bumper gap to the lead", _tracking("gap")),
+        Feature("lead_acceleration", "m/s^2", (-4.0, 2.0), "the lead's acceleration",
+                _tracking("lead_acceleration")),
     ]
 }  # fmt: skip
+
+
+# the features that read the gap to a lead vehicle (a controller using one needs /sim/tracking)
+TRACKING_FEATURES = ("gap_error", "relative_speed", "gap", "lead_acceleration")
 
 
 class FeatureMap:

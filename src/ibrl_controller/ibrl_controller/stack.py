@@ -26,7 +26,7 @@ from pathlib import Path
 from ibrl_controller.ros_isolation import isolate
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """In the child, before exec: get SIGTERM when the parent dies (Linux prctl), so a
     killed `ibrl run` never leaves nodes behind."""
     import ctypes
@@ -108,7 +108,7 @@ class Stack:
         log = self.log_dir / f"{name}.log"
         fh = open(log, "w")  # noqa: SIM115 - closed with the process
         proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=dict(os.environ),
-                                preexec_fn=_die_with_parent)  # fmt: skip
+                                preexec_fn=die_with_parent)  # fmt: skip
         self.processes.append(StackProcess(name, proc, log))
 
     def start(

@@ -355,7 +355,7 @@ class NeighbourIndex:
         build in progress at the same point of its work."""
         self._ensure()
         ids = np.array(s["tree_ids"], np.int64)
-        pts = np.array(s["tree_points"], float).reshape(len(ids), -1)
+        pts = np.array(s["tree_points"], float).reshape(len(ids), self.memory.dim)
         b = _Rebuild(self, ids, self.memory.birth[ids], 1)
         b.fill_from(pts)
         while not b.advance():

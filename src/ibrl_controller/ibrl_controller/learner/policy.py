@@ -112,6 +112,13 @@ class BeamSearch:
         return finish_one(z, ids, mem.z, cfg.k_neighbours, cfg.tau_k)
 
     # ---------------------------------------------------------------- search
+    def _start(self, state, previous, cand) -> tuple[np.ndarray, Candidates]:
+        """The preferred action (unit box; ties go to it) and the state's candidates."""
+        pref = np.zeros(self.q.action_dim)
+        if self.q.cfg.tie_preference == "previous" and previous is not None:
+            pref = self.to_unit(np.asarray(previous, float))
+        return pref, (self.candidates(state) if cand is None else cand)
+
     def argsup(
         self,
         state: np.ndarray,
@@ -128,11 +135,7 @@ class BeamSearch:
         trial is accepted (h doubles if the full step won) and h shrinks 64x when none improves
         (the maximum along the gradient is then within h/32), until h < beam_resolution."""
         cfg = self.q.cfg
-        pref = np.zeros(self.q.action_dim)
-        if cfg.tie_preference == "previous" and previous is not None:
-            pref = self.to_unit(np.asarray(previous, float))
-        if cand is None:
-            cand = self.candidates(state)
+        pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:  # empty neighbourhood: Q = Q0 everywhere, a tie
             return self.from_unit(pref)
         values = self.q.values_of(cand.ids, table)
@@ -146,11 +149,7 @@ class BeamSearch:
     def argsup_reference(self, state, table=None, previous=None, cand=None) -> np.ndarray:
         """argsup in plain numpy (_BeamEvaluator): the reference the kernel is tested against."""
         cfg = self.q.cfg
-        pref = np.zeros(self.q.action_dim)
-        if cfg.tie_preference == "previous" and previous is not None:
-            pref = self.to_unit(np.asarray(previous, float))
-        if cand is None:
-            cand = self.candidates(state)
+        pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:
             return self.from_unit(pref)
         ev = _BeamEvaluator(cand, self.q.values_of(cand.ids, table), cfg)

@@ -99,7 +99,12 @@ FIELDS: dict[str, tuple[str, ...]] = {
         "curvature",
     ),
     "rosgraph_msgs/msg/Clock": (),
-}
+    # traffic scenarios (docs/traffic.md)
+    "ibrl_msgs/msg/Traffic": ("trial", "step", "id", "role", "x", "y", "heading", "speed",
+                              "length", "width"),
+    "ibrl_msgs/msg/Tracking": ("trial", "step", "gap", "relative_speed", "desired_gap",
+                               "gap_error"),
+}  # fmt: skip
 
 # The stack's topics and their types (docs/architecture.md); `read_bag(topics=...)` overrides.
 DEFAULT_TOPICS: dict[str, str] = {
@@ -114,8 +119,14 @@ DEFAULT_TOPICS: dict[str, str] = {
     "/clock": "rosgraph_msgs/msg/Clock",
 }
 
+# Read too by default, but never reported missing: only traffic scenarios publish them.
+TRAFFIC_TOPICS: dict[str, str] = {
+    "/sim/traffic": "ibrl_msgs/msg/Traffic",
+    "/sim/tracking": "ibrl_msgs/msg/Tracking",
+}
+
 # Fields kept as Python lists (strings, variable-length arrays), not stacked into one array.
-_ROW_FIELDS = {"ibrl_msgs/msg/Road"}
+_ROW_FIELDS = {"ibrl_msgs/msg/Road", "ibrl_msgs/msg/Traffic"}
 
 
 class BagReadError(RuntimeError):
@@ -186,7 +197,7 @@ def read_bag(
 ) -> BagColumns:
     """Read the expected `topics` (topic -> type; default DEFAULT_TOPICS) from the bag folder
     `path` into columns. Topics the bag lacks are listed in `missing`, not an error."""
-    expected = dict(DEFAULT_TOPICS if topics is None else topics)
+    expected = dict({**DEFAULT_TOPICS, **TRAFFIC_TOPICS} if topics is None else topics)
     for topic, msgtype in expected.items():
         if msgtype not in FIELDS:
             raise ValueError(f"topics[{topic!r}]: no column layout for type {msgtype!r}")
@@ -233,7 +244,7 @@ def read_bag(
             continue
         out.topics[topic] = _columns(msgtype, fields[topic], times[topic], rows[topic])
         out.counts[topic] = len(times[topic])
-    out.missing = [t for t in expected if t not in out.topics]
+    out.missing = [t for t in expected if t not in out.topics and t not in TRAFFIC_TOPICS]
     return out
 
 

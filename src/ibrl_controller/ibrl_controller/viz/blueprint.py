@@ -57,6 +57,7 @@ def default_blueprint(
         _series(f"{P}/steering", "Steering: commanded and actual [rad]"),
         _series(f"{P}/speed", "Speed [m/s]"),
         _series(f"{P}/reward", "Reward"),
+        _series(f"{P}/tracking", "Traffic: gap, desired gap [m], relative speed [m/s]"),
         name="Per step",
     )
     trials = rrb.Vertical(

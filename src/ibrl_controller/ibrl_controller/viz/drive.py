@@ -34,6 +34,7 @@ TRIALS = "trials"
 TRIAL_LOG = "trials/log"
 LEARNER = "learner"
 PLANNER = "planner"
+TRAFFIC = "world/traffic"  # every vehicle of a traffic scenario (docs/traffic.md)
 
 # source field -> (entity, series name, colour) per topic kind.
 STATE_PLOTS = {
@@ -76,7 +77,16 @@ PLANNER_PLOTS = {
     "budget_used": (f"{PLANNER}/budget_used", "budget used", (44, 160, 44)),
 }
 
-FAILURE_REASONS = ("off_road", "collision")
+TRACKING_PLOTS = {
+    "gap": (f"{PLOTS}/tracking/gap", "gap to lead [m]", (31, 119, 180)),
+    "desired_gap": (f"{PLOTS}/tracking/desired_gap", "desired gap [m]", (127, 127, 127)),
+    "relative_speed": (f"{PLOTS}/tracking/relative_speed", "relative speed [m/s]",
+                       (214, 39, 40)),
+}  # fmt: skip
+# body outline colour per /sim/traffic role
+ROLE_COLOURS = {"ego": (230, 60, 60), "lead": (255, 165, 0), "idm": (90, 160, 230)}
+
+FAILURE_REASONS = ("off_road", "collision", "lost_lead")
 
 
 @dataclass
@@ -386,7 +396,44 @@ def send_planner(rec: rr.RecordingStream, cols: Mapping[str, np.ndarray]) -> lis
     return send_scalars(rec, cols, PLANNER_PLOTS)
 
 
+def _outline(x, y, heading, length, width) -> np.ndarray:
+    """(n, 5, 2) closed rectangles: bodies centred at (x, y), rotated by heading."""
+    c, s = np.cos(heading)[:, None], np.sin(heading)[:, None]
+    u = np.array([0.5, 0.5, -0.5, -0.5, 0.5])[None, :] * np.asarray(length)[:, None]
+    v = np.array([0.5, -0.5, -0.5, 0.5, 0.5])[None, :] * np.asarray(width)[:, None]
+    return np.stack([x[:, None] + c * u - s * v, y[:, None] + s * u + c * v], axis=-1)
+
+
+def send_traffic(rec: rr.RecordingStream, cols: Mapping) -> list[str]:
+    """Every vehicle's body outline per /sim/traffic message (a variable number per step),
+    coloured by role (controlled vehicle red, lead orange, IDM traffic blue)."""
+    n = len(cols.get("sim_time", ()))
+    if n == 0:
+        return []
+    strips, colours, lengths = [], [], []
+    for i in range(n):
+        arr = {k: np.asarray(cols[k][i], dtype=np.float64)
+               for k in ("x", "y", "heading", "length", "width")}  # fmt: skip
+        boxes = _outline(arr["x"], arr["y"], arr["heading"], arr["length"], arr["width"])
+        strips.extend(boxes)
+        colours.extend(ROLE_COLOURS.get(str(r), (200, 200, 200)) for r in cols["role"][i])
+        lengths.append(len(boxes))
+    rec.send_columns(
+        TRAFFIC,
+        indexes=indexes(cols),
+        columns=rr.LineStrips2D.columns(strips=strips, colors=colours).partition(lengths),
+    )
+    rec.log(TRAFFIC, rr.LineStrips2D.from_fields(radii=0.2), static=True)
+    return [TRAFFIC]
+
+
+def send_tracking(rec: rr.RecordingStream, cols: Mapping[str, np.ndarray]) -> list[str]:
+    """Gap, desired gap and relative speed per /sim/tracking message."""
+    return send_scalars(rec, cols, TRACKING_PLOTS)
+
+
 ALL_PLOTS = (
+    TRACKING_PLOTS,
     STATE_PLOTS,
     LANE_PLOTS,
     COMMAND_PLOTS,

@@ -18,11 +18,11 @@ Modes: "save" writes `path` (.rrd); "spawn" starts the native viewer (needs a di
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import socket
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -31,6 +31,7 @@ from urllib.parse import quote
 import numpy as np
 import rerun as rr
 
+from ibrl_controller.stack import die_with_parent
 from ibrl_controller.viz import drive, qviz
 from ibrl_controller.viz.blueprint import default_blueprint, log_world_frame
 
@@ -42,10 +43,15 @@ _LANE_KEYS = ("sim_time", "trial", "lateral_offset", "heading_error")
 
 
 def rerun_executable() -> str:
-    """The `rerun` binary that ships with the SDK (next to this Python), else the one on PATH."""
-    beside = Path(sys.executable).parent / "rerun"
-    if beside.is_file():
-        return str(beside)
+    """The `rerun` binary that ships with the SDK (package rerun_cli), else the one on PATH.
+
+    Not the venv's `bin/rerun`: that is a Python wrapper that runs the binary as a child, so
+    terminating it would leave the viewer or web server running."""
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin:
+        binary = Path(spec.origin).parent / "rerun"
+        if binary.is_file():
+            return str(binary)
     found = shutil.which("rerun")
     if not found:
         raise RuntimeError("the `rerun` executable was not found (is rerun-sdk installed?)")
@@ -87,7 +93,9 @@ def start_web_server(
     ]
     if rrd is not None:
         cmd.append(str(rrd))
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=die_with_parent
+    )  # a killed caller leaves no server behind
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if proc.poll() is not None:

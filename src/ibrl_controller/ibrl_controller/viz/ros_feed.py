@@ -2,7 +2,8 @@
 
 It subscribes on a node of the caller's (the `ibrl run` monitor), so the viewer is just one
 more subscriber on the graph: it never slows the control loop, and it shows exactly what
-crossed DDS. Steps are logged once their state, lane geometry and reward are all in.
+crossed DDS. Steps are logged once their state, lane geometry and reward are all in. In a
+traffic scenario (docs/traffic.md) every /sim/traffic message draws every vehicle at once.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import numpy as np
 
 from highway_sim.sim_node import LATCHED_QOS, STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
+from ibrl_controller.viz import drive
 from ibrl_controller.viz.live import LiveViz
 from ibrl_msgs.msg import (
     LaneGeometry,
@@ -18,6 +20,7 @@ from ibrl_msgs.msg import (
     PlannerStats,
     Reward,
     Road,
+    Traffic,
     TrialResult,
     VehicleState,
 )
@@ -42,6 +45,7 @@ class LiveFeed:
         sub(TrialResult, "/sim/trial_result", self._on_trial, STATE_QOS)
         sub(LearnerStats, "/ibrl/stats", self._on_learner, STATE_QOS)
         sub(PlannerStats, "/ibrl/planner/stats", self._on_planner, STATE_QOS)
+        sub(Traffic, "/sim/traffic", self._on_traffic, STATE_QOS)
 
     def _on_road(self, msg: Road) -> None:
         xy = lambda xs, ys: np.column_stack([np.asarray(xs), np.asarray(ys)])  # noqa: E731
@@ -62,6 +66,13 @@ class LiveFeed:
             target_speed=lane.target_speed,
         )  # fmt: skip
         self.steps += 1
+
+    def _on_traffic(self, msg: Traffic) -> None:
+        """Every vehicle's outline (one row: a few vehicles, at most once per step)."""
+        cols = {"sim_time": [_t(msg.header)], "trial": [msg.trial], "role": [list(msg.role)]}
+        for k in ("x", "y", "heading", "length", "width"):
+            cols[k] = [np.asarray(getattr(msg, k), dtype=np.float64)]
+        drive.send_traffic(self.viz.rec, cols)
 
     def _on_trial(self, msg: TrialResult) -> None:
         self.viz.log_trial(msg.trial, _t(msg.header), msg.total_reward, msg.termination_reason,

@@ -1,0 +1,104 @@
+"""The vehicle-tracking task: keep a desired time gap behind the lead vehicle (docs/traffic.md).
+
+    g*  = g0 + T v                      desired gap: standstill distance + time gap x own speed
+    e   = g - g*                        gap error (g: bumper-to-bumper gap to the lead)
+    dv  = v_lead - v                    relative speed (positive: the gap opens)
+    r   = -(w_g H(e) + w_v dv^2 + w_a a^2) dt  +  r_lane      per control step
+    H(e) = e^2 for |e| <= c, c (2|e| - c) beyond   (Huber, c = gap_error_scale: a vehicle far
+                                        behind still gains by closing in, but a lost lead
+                                        does not dwarf every other trial's cost)
+    r   = collision_penalty             instead, on the step that ends in a collision (g <= 0
+                                        or any overlap with another vehicle), which ends the trial
+    r   = lost_penalty                  instead, on the step where e > max_gap_error: the lead
+                                        is lost (trial ends 'lost_lead'), which bounds the task
+
+a is the controlled vehicle's actual acceleration (the harsh-acceleration term); r_lane is the
+lane-following reward of Section 3 (tiny when the lane keeper steers; it matters once the
+learner steers too). Leaving the road still ends the trial with the off-road penalty.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    time_gap: float = 1.5  # T [s]
+    standstill_distance: float = 2.0  # g0 [m]
+    gap_weight: float = 0.01  # w_g [1/m^2]
+    gap_error_scale: float = 10.0  # c [m]: the gap term is quadratic up to |e| = c, then linear
+    relative_speed_weight: float = 0.1  # w_v [s^2/m^2]
+    acceleration_weight: float = 0.05  # w_a [s^4/m^2]
+    collision_penalty: float = -100.0  # reward of the step that collides
+    max_gap_error: float = 50.0  # [m] e beyond this loses the lead: the trial ends
+    lost_penalty: float = -100.0  # reward of the step that loses the lead
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"tracking.{f.name} must be a finite number, got {v!r}")
+            if f.name not in ("collision_penalty", "lost_penalty") and v < 0.0:
+                raise ValueError(f"tracking.{f.name} must be >= 0, got {v!r}")
+        for name in ("collision_penalty", "lost_penalty"):
+            if getattr(self, name) > 0.0:
+                raise ValueError(f"tracking.{name} must be <= 0, got {getattr(self, name)}")
+        if self.max_gap_error <= 0.0:
+            raise ValueError(f"tracking.max_gap_error must be > 0, got {self.max_gap_error}")
+
+    def desired_gap(self, speed: float) -> float:
+        """g* = g0 + T v."""
+        return self.standstill_distance + self.time_gap * speed
+
+
+@dataclass(frozen=True, slots=True)
+class TrackingObservation:
+    """The controlled vehicle relative to its lead (ibrl_msgs/Tracking)."""
+
+    lead_id: int
+    gap: float  # [m] lead rear bumper minus own front bumper, along the lane
+    relative_speed: float  # [m/s] v_lead - v
+    lead_speed: float  # [m/s]
+    lead_acceleration: float  # [m/s^2]
+    desired_gap: float  # [m] g* = g0 + T v
+    gap_error: float  # [m] g - g*
+    time_gap: float  # [s] T
+    standstill_distance: float  # [m] g0
+
+
+def tracking_reward(cfg: TrackingConfig, obs: TrackingObservation, acceleration: float,
+                    dt: float) -> float:  # fmt: skip
+    """-(w_g H(e) + w_v dv^2 + w_a a^2) dt, without the lane term and the collision case."""
+    e, dv, c = abs(obs.gap_error), obs.relative_speed, cfg.gap_error_scale
+    huber = e * e if e <= c else c * (2.0 * e - c)
+    cost = (cfg.gap_weight * huber + cfg.relative_speed_weight * dv * dv
+            + cfg.acceleration_weight * acceleration * acceleration)  # fmt: skip
+    return -cost * dt
+
+
+@dataclass
+class TrackingStats:
+    """Per-trial totals of the tracking task (the experiment's table)."""
+
+    steps: int = 0
+    sum_sq_gap_error: float = 0.0
+    sum_sq_acceleration: float = 0.0
+    min_gap: float = math.inf
+    collided: bool = False
+    lost: bool = False
+
+    def add(self, obs: TrackingObservation, acceleration: float) -> None:
+        self.steps += 1
+        self.sum_sq_gap_error += obs.gap_error * obs.gap_error
+        self.sum_sq_acceleration += acceleration * acceleration
+        self.min_gap = min(self.min_gap, obs.gap)
+
+    @property
+    def rms_gap_error(self) -> float:
+        return math.sqrt(self.sum_sq_gap_error / self.steps) if self.steps else 0.0
+
+    @property
+    def rms_acceleration(self) -> float:
+        return math.sqrt(self.sum_sq_acceleration / self.steps) if self.steps else 0.0
