@@ -18,25 +18,22 @@ from highway_sim.step_sync import StepSynchronizer
 from ibrl_msgs.msg import LaneGeometry, VehicleCommand, VehicleState
 
 
-class HandcodedControllerNode(Node):
-    def __init__(self, **kwargs):
-        super().__init__("handcoded_controller", **kwargs)
-        self.declare_parameter(
-            "gains_file",
-            "",
-            ros_convert.descriptor("gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
-        )
-        path = self.get_parameter("gains_file").value
-        # one controller per dynamics model: each has its own tuned gains
-        self.controllers = {
-            dyn: HandcodedController(load_handcoded_gains(path, dyn) if path else None)
-            for dyn in DYNAMICS_NAMES
-        }
-        self.sync = StepSynchronizer(require_reward=False)
+class StepAnsweringNode(Node):
+    """Answers every complete step (VehicleState + LaneGeometry, and Tracking if
+    `require_tracking`) with `self.command(obs)` on /vehicle/command, stamped with the step it
+    answers; re-sends the last answer when lockstep re-sends a state. Base of the hand-coded
+    baseline nodes (lane keeping here, vehicle tracking in traffic/tracking_node.py)."""
+
+    def __init__(self, name: str, require_tracking: bool = False, **kwargs):
+        super().__init__(name, **kwargs)
+        self.sync = StepSynchronizer(require_reward=False, require_tracking=require_tracking)
         self.last_command: VehicleCommand | None = None
         self.pub = self.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
         self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
         self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
+
+    def command(self, obs) -> tuple[float, float]:
+        raise NotImplementedError
 
     def _on_state(self, msg: VehicleState) -> None:
         if self.sync.is_repeat(msg) and self.last_command is not None:
@@ -50,10 +47,29 @@ class HandcodedControllerNode(Node):
     def _answer(self, parts) -> None:
         if parts is None:
             return
-        obs = ros_convert.observation_from_msgs(parts.state, parts.lane)
-        steering, acceleration = self.controllers[obs.dynamics].command(obs)
+        obs = ros_convert.observation_from_msgs(parts.state, parts.lane, parts.tracking)
+        steering, acceleration = self.command(obs)
         self.last_command = ros_convert.command_msg(parts.state, steering, acceleration)
         self.pub.publish(self.last_command)
+
+
+class HandcodedControllerNode(StepAnsweringNode):
+    def __init__(self, **kwargs):
+        super().__init__("handcoded_controller", **kwargs)
+        self.declare_parameter(
+            "gains_file",
+            "",
+            ros_convert.descriptor("gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
+        )
+        path = self.get_parameter("gains_file").value
+        # one controller per dynamics model: each has its own tuned gains
+        self.controllers = {
+            dyn: HandcodedController(load_handcoded_gains(path, dyn) if path else None)
+            for dyn in DYNAMICS_NAMES
+        }
+
+    def command(self, obs) -> tuple[float, float]:
+        return self.controllers[obs.dynamics].command(obs)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -159,7 +159,7 @@ class IBRLControllerNode(Node):
         self._take("reward", msg, _reward_problem(msg))
 
     def _on_tracking(self, msg: Tracking) -> None:
-        self._take("tracking", msg, _tracking_problem(msg))
+        self._take("tracking", msg, ros_convert.tracking_problem(msg))
 
     def _take(self, kind: str, msg, problem: str) -> None:
         if problem:
@@ -319,14 +319,6 @@ def _lane_problem(msg: LaneGeometry) -> str:
     if msg.target_speed < 0 or msg.lane_width <= 0:
         return f"target_speed {msg.target_speed} < 0 or lane_width {msg.lane_width} <= 0"
     return ""
-
-
-def _tracking_problem(msg: Tracking) -> str:
-    """Non-finite gap data never reaches the learner (docs/traffic.md)."""
-    fields = ("gap", "relative_speed", "lead_speed", "lead_acceleration", "desired_gap",
-              "gap_error", "time_gap", "standstill_distance")  # fmt: skip
-    bad = [f for f in fields if not math.isfinite(getattr(msg, f))]
-    return f"non-finite {', '.join(bad)}" if bad else ""
 
 
 def _reward_problem(msg: Reward) -> str:

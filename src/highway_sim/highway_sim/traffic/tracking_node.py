@@ -6,29 +6,26 @@ Subscribes /vehicle/state, /lane/geometry, /sim/tracking; answers every complete
 /vehicle/command (stamped with the step it answers, as lockstep mode needs). A /sim/tracking
 message with a non-finite field is dropped with a warning (no command answers it).
 
-    python -m highway_sim.traffic.tracking_node --ros-args -p controller:=pd \
+    ros2 run highway_sim tracking_controller_node --ros-args -p controller:=pd \
         -p gains_file:=config/tracking_pd.yaml
 """
 
 from __future__ import annotations
 
-import math
 import sys
 
-from rclpy.node import Node
-
 from highway_sim import ros_convert
+from highway_sim.handcoded_node import StepAnsweringNode
 from highway_sim.sim_node import STATE_QOS, spin_main
-from highway_sim.step_sync import StepSynchronizer
 from highway_sim.traffic.baseline import IDMController, TrackingPDController, load_pd_gains
-from ibrl_msgs.msg import LaneGeometry, Tracking, VehicleCommand, VehicleState
+from ibrl_msgs.msg import Tracking
 
 CONTROLLERS = ("pd", "idm")
 
 
-class TrackingControllerNode(Node):
+class TrackingControllerNode(StepAnsweringNode):
     def __init__(self, **kwargs):
-        super().__init__("tracking_controller", **kwargs)
+        super().__init__("tracking_controller", require_tracking=True, **kwargs)
         self.declare_parameter("controller", "pd", ros_convert.descriptor(
             "pd (gap error + relative speed, hill-climbed gains) | idm (Treiber's IDM)"))
         self.declare_parameter("gains_file", "", ros_convert.descriptor(
@@ -41,40 +38,22 @@ class TrackingControllerNode(Node):
             self.controller = TrackingPDController(load_pd_gains(path) if path else None)
         else:
             self.controller = IDMController()
-        self.sync = StepSynchronizer(require_reward=False, require_tracking=True)
-        self.last_command: VehicleCommand | None = None
         self.rejected = 0
-        self.pub = self.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
-        self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
-        self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
         self.create_subscription(Tracking, "/sim/tracking", self._on_tracking, STATE_QOS)
 
-    def _on_state(self, msg: VehicleState) -> None:
-        if self.sync.is_repeat(msg) and self.last_command is not None:
-            self.pub.publish(self.last_command)  # the simulator did not get it: re-send
-            return
-        self._answer(self.sync.add("state", msg))
-
-    def _on_lane(self, msg: LaneGeometry) -> None:
-        self._answer(self.sync.add("lane", msg))
+    def command(self, obs) -> tuple[float, float]:
+        return self.controller.command(obs)
 
     def _on_tracking(self, msg: Tracking) -> None:
-        values = [getattr(msg, f) for f in ("gap", "relative_speed", "gap_error", "desired_gap",
-                                            "lead_speed", "time_gap", "standstill_distance")]
-        if not all(math.isfinite(v) for v in values):
+        problem = ros_convert.tracking_problem(msg)
+        if problem:
             self.rejected += 1
-            self.get_logger().warning(f"rejected non-finite /sim/tracking of trial {msg.trial} "
-                                      f"step {msg.step}", throttle_duration_sec=5.0)  # fmt: skip
+            self.get_logger().warning(
+                f"rejected /sim/tracking of trial {msg.trial} step {msg.step}: {problem}",
+                throttle_duration_sec=5.0,
+            )
             return
         self._answer(self.sync.add("tracking", msg))
-
-    def _answer(self, parts) -> None:
-        if parts is None:
-            return
-        obs = ros_convert.observation_from_msgs(parts.state, parts.lane, parts.tracking)
-        steering, acceleration = self.controller.command(obs)
-        self.last_command = ros_convert.command_msg(parts.state, steering, acceleration)
-        self.pub.publish(self.last_command)
 
 
 def main(argv: list[str] | None = None) -> int:
