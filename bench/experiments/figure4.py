@@ -494,6 +494,22 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
+def run_header(script: str, command: str, wall: float, workers: int, extra: str = "") -> str:
+    """First lines of a results table: the command that produced it, wall time, date."""
+    return (
+        f"Command: `.venv/bin/python bench/experiments/{script} {command}`  \n{extra}"
+        f"Wall time: {wall:.0f} s, {workers} workers. Date: {time.strftime('%Y-%m-%d')}.\n\n"
+    )
+
+
+def write_report(stem: Path, header: str, table: str, data: dict) -> None:
+    """<stem>.md (header + table) and <stem>.json (the raw data behind it)."""
+    stem.with_suffix(".md").write_text(header + table + "\n", encoding="utf-8")
+    stem.with_suffix(".json").write_text(
+        json.dumps(data, indent=1, default=float), encoding="utf-8"
+    )
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     out = Path(args.out_dir)
@@ -515,21 +531,10 @@ def main(argv=None) -> int:
     )
     results = run_parallel(run_one, jobs, args.workers, total, args.trials)
     table, summary = analyse(results, args)
-    header = (
-        f"Command: `.venv/bin/python bench/experiments/figure4.py "
-        f"{' '.join(sys.argv[1:] if argv is None else argv)}`  \n"
-        f"Wall time: {time.perf_counter() - t0:.0f} s, {args.workers} workers. "
-        f"Date: {time.strftime('%Y-%m-%d')}.\n\n"
-    )
-    (out / f"{args.stem}.md").write_text(header + table + "\n", encoding="utf-8")
-    (out / f"{args.stem}.json").write_text(
-        json.dumps(
-            dict(args={k: v for k, v in vars(args).items()}, summary=summary, runs=results),
-            indent=1,
-            default=float,
-        ),
-        encoding="utf-8",
-    )
+    command = " ".join(sys.argv[1:] if argv is None else argv)
+    header = run_header("figure4.py", command, time.perf_counter() - t0, args.workers)
+    write_report(out / args.stem, header, table,
+                 dict(args=vars(args), summary=summary, runs=results))  # fmt: skip
     plot(results, args, out / f"{args.stem}.png")
     print(table)
     print(f"wrote {out / args.stem}.png, .md, .json")

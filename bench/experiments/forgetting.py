@@ -313,23 +313,13 @@ def write_outputs(results, hc, args, out: Path, wall: float, complete: bool) -> 
     """Table, plot and raw data of the finished runs."""
     args.learners = [n for n in args.learners if any(r["name"] == n for r in results)]
     table, summary = analyse(results, hc, args)
-    header = (
-        f"Command: `.venv/bin/python bench/experiments/forgetting.py {args.command}`"
-        f"  \nWall time: {wall:.0f} s, {args.workers} workers. "
-        f"Date: {time.strftime('%Y-%m-%d')}.\n\n"
-    )
+    header = f4.run_header("forgetting.py", args.command, wall, args.workers)
     if not complete:
         done = ", ".join(f"{r['name']} seed {r['seed']}" for r in results)
         header += f"**Incomplete**: only the runs that finished before it was stopped ({done}).\n\n"
-    (out / "forgetting_simple.md").write_text(header + table + "\n", encoding="utf-8")
-    (out / "forgetting_simple.json").write_text(
-        json.dumps(
-            dict(args=vars(args), handcoded=hc, summary=summary, runs=results, complete=complete),
-            indent=1,
-            default=float,
-        ),
-        encoding="utf-8",
-    )
+    f4.write_report(out / "forgetting_simple", header, table,
+                    dict(args=vars(args), handcoded=hc, summary=summary, runs=results,
+                         complete=complete))  # fmt: skip
     plot(results, hc, args, out / "forgetting_simple.png")
     print(table)
     print(f"wrote {out / 'forgetting_simple.png'}, .md, .json")

@@ -199,11 +199,8 @@ def run_classic(args, pool) -> None:
     table = classic_table(evals, tuned, args)
     header = _header(args, time.perf_counter() - t0)
     out = Path(args.out_dir)
-    (out / "peers_classic.md").write_text(header + table + "\n", encoding="utf-8")
-    (out / "peers_classic.json").write_text(
-        json.dumps(dict(args=vars(args), tuned=tuned, evals=evals), indent=1, default=float),
-        encoding="utf-8",
-    )
+    f4.write_report(out / "peers_classic", header, table,
+                    dict(args=vars(args), tuned=tuned, evals=evals))  # fmt: skip
     plot_classic(evals, args, out / "peers_classic.png")
     print(table)
 
@@ -510,15 +507,9 @@ def run_learners(args, pool, manager) -> None:
     table, summary = learners_table(results, hc_cost, args)
     out = Path(args.out_dir)
     header = _header(args, time.perf_counter() - t0)
-    (out / "peers_learners.md").write_text(header + table + "\n", encoding="utf-8")
-    (out / "peers_learners.json").write_text(
-        json.dumps(
-            dict(args=vars(args), handcoded_cost=hc_cost, summary=summary, runs=results),
-            indent=1,
-            default=float,
-        ),
-        encoding="utf-8",
-    )
+    f4.write_report(out / "peers_learners", header, table,
+                    dict(args=vars(args), handcoded_cost=hc_cost, summary=summary,
+                         runs=results))  # fmt: skip
     plot_learners(results, hc_cost, args, out / "peers_learners.png")
     print(table)
 
@@ -612,11 +603,7 @@ def plot_learners(results: list[dict], hc_cost: float, args, path: Path) -> None
 
 # ---- main ----------------------------------------------------------------------------------
 def _header(args, wall: float) -> str:
-    cmd = " ".join(sys.argv[1:])
-    return (
-        f"Command: `.venv/bin/python bench/experiments/peers.py {cmd}`  \n"
-        f"Wall time: {wall:.0f} s, {args.workers} workers. Date: {time.strftime('%Y-%m-%d')}.\n\n"
-    )
+    return f4.run_header("peers.py", " ".join(sys.argv[1:]), wall, args.workers)
 
 
 def parse_args(argv=None) -> argparse.Namespace:

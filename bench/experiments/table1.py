@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 import math
 import sys
 import time
@@ -285,18 +284,11 @@ def main(argv=None) -> int:
           flush=True)  # fmt: skip
     results = f4.run_parallel(run_cell, jobs, args.workers, total, args.trials)
     table, summary = analyse(results, args)
-    header = (
-        f"Command: `.venv/bin/python bench/experiments/table1.py "
-        f"{' '.join(sys.argv[1:] if argv is None else argv)}`  \n"
-        f"Controller overrides: {' '.join(f'-p {p}' for p in args.param)}.  \n"
-        f"Wall time: {time.perf_counter() - t0:.0f} s, {args.workers} workers. "
-        f"Date: {time.strftime('%Y-%m-%d')}.\n\n"
-    )
-    (out / f"{args.stem}.md").write_text(header + table + "\n", encoding="utf-8")
-    (out / f"{args.stem}.json").write_text(
-        json.dumps(dict(args=vars(args), summary=summary, runs=results), indent=1, default=float),
-        encoding="utf-8",
-    )
+    command = " ".join(sys.argv[1:] if argv is None else argv)
+    overrides = f"Controller overrides: {' '.join(f'-p {p}' for p in args.param)}.  \n"
+    header = f4.run_header("table1.py", command, time.perf_counter() - t0, args.workers, overrides)
+    f4.write_report(out / args.stem, header, table,
+                    dict(args=vars(args), summary=summary, runs=results))  # fmt: skip
     plot(results, args, out / f"{args.stem}.png")
     print(table)
     print(f"wrote {out / args.stem}.png, .md, .json")
