@@ -87,3 +87,24 @@ def test_forgetting_smoke(tmp_path):
         assert math.isclose(data["summary"][r["name"]]["drop"][0], after_b / after_a)
     md = (tmp_path / "forgetting_simple.md").read_text()
     assert "drop after B / after A" in md and "geo. mean" in md
+
+
+def test_peers_schedule_trains_and_evaluates_on_every_figure4_cell():
+    """--schedule: the learner's trials cycle Figure 4's 9 cells (tracks fastest, as
+    figure4.py trains) and every greedy evaluation covers all of them."""
+    sys.path.insert(0, str(EXP))
+    import peers
+
+    argv = ["--part", "learners", "--schedule", "--smoke", "--learners", "ibrl"]
+    args = peers.learner_args(peers.parse_args(argv))
+    args.trial_time = 2.0
+    assert args.cells == [(t, v) for v in (15.0, 25.0, 35.0)
+                          for t in ("figure_eight", "oval", "winding")]  # fmt: skip
+    args.steps = 9 * 20  # nine 2 s trials of 0.1 s steps
+    out = peers.learner_job(("ibrl", 0, args, None))
+    cells = [(e["track"], e["speed"]) for e in out["episodes"]]
+    assert cells[:9] == args.cells
+    # the greedy cost is a sum over the nine cells' trials: it exceeds any one cell's cost
+    one = peers.greedy_cost(args, peers.f4._handcoded(), args.cells[:1])[0]
+    nine = peers.greedy_cost(args, peers.f4._handcoded(), args.cells)[0]
+    assert nine > one > 0.0

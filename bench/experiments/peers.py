@@ -11,17 +11,20 @@ fixed seeds: RMS lateral error over the whole trial and after the first 10 s (th
 y0 ~ U(+-0.5 m) dominates the whole-trial figure at these error levels).
 
 Part `learners`: SAC and TD3 (stable-baselines3, on highway_sim.gym_env) and model-free IBRL
-(config/ibrl_controller.yaml) on one task, oval at 25 m/s, simple dynamics, 60 s trials, seeds
-in parallel. Every --eval-every environment steps the greedy policy drives --eval-trials
-fixed-seed trials (the same for every learner and the hand-coded controller); "threshold" =
-the first evaluation whose cost is within 1.5x the hand-coded cost on those trials (Figure 4's
-threshold). SB3 settings: library defaults except net_arch [64, 64] (the 2-core budget: 3x
+(config/ibrl_controller.yaml), simple dynamics, 60 s trials, seeds in parallel, on one task
+(`--task TRACK SPEED`, default oval at 25 m/s) or on Figure 4's schedule (`--schedule`: trials
+cycle figure_eight/oval/winding x 15/25/35 m/s, tracks fastest, as figure4.py trains). Every
+--eval-every environment steps the greedy policy drives --eval-trials fixed-seed trials per
+cell (the same for every learner and the hand-coded controller); the cost is summed over the
+cells (figure4.py's "all" ratio); "threshold" = the first evaluation whose cost is within 1.5x
+the hand-coded cost on those trials (Figure 4's threshold). SB3 settings: library defaults except net_arch [64, 64] (the 2-core budget: 3x
 cheaper per update than [256, 256]) and a fixed observation scaling (ScaledObs below);
 learner `td3_noise` adds N(0, 0.1) Gaussian action noise (SB3's TD3 default has none).
 
     .venv/bin/python bench/experiments/peers.py                       # both parts
     .venv/bin/python bench/experiments/peers.py --part classic
     .venv/bin/python bench/experiments/peers.py --part learners --steps 30000 --seeds 3
+    .venv/bin/python bench/experiments/peers.py --part learners --schedule --steps 36000
     .venv/bin/python bench/experiments/peers.py --smoke               # < 20 s
 
 Outputs (--out-dir, default docs/img): peers_classic.{png,md,json}, peers_learners.{png,md,json}.
@@ -431,7 +434,7 @@ class IBRLRun:
         self.steps += s.steps
         self.trials += 1
         off = s.termination_reason == "off_road"
-        self.episodes.append(dict(reward=s.total_reward, off_road=off))
+        self.episodes.append(dict(track=track, speed=speed, reward=s.total_reward, off_road=off))
 
     def agent(self):
         self.core.cfg.mode = "evaluate"  # greedy, no learning
@@ -446,10 +449,14 @@ def greedy_cost(args, agent, cells) -> tuple[float, int]:
 
 
 def learner_job(job: tuple) -> dict:
-    """Train one learner with one seed on args.task; greedy evaluation every eval_every."""
+    """Train one learner with one seed on args.cells (trial i on schedule cell i mod n);
+    greedy evaluation on every cell every eval_every steps."""
+    from highway_sim.schedule import TrialSchedule
+
     name, seed, args, queue = job
-    track, speed = args.task
-    cells = [(track, speed)]
+    cells = args.cells
+    schedule = TrialSchedule.of(list(dict.fromkeys(t for t, _ in cells)),
+                                list(dict.fromkeys(v for _, v in cells)))  # fmt: skip
     curve = []
 
     def evaluate(run, agent):
@@ -464,13 +471,14 @@ def learner_job(job: tuple) -> dict:
         evaluate(run, run.agent())
         next_eval = args.eval_every
         while run.steps < args.steps:
-            run.train_trial(track, speed)
+            run.train_trial(*schedule.trial(run.trials))
             if run.steps >= next_eval or run.steps >= args.steps:
                 evaluate(run, run.agent())
                 next_eval += args.eval_every
-        extra = dict(instances=int(run.core.learner.q.count))
+        extra = dict(instances=int(run.core.learner.q.count), episodes=run.episodes)
     else:
-        run = SB3Run(name, seed, scaled_env(track, speed, args.trial_time))
+        track, speed = cells[0]
+        run = SB3Run(name, seed, scaled_env(track, speed, args.trial_time, schedule))
         evaluate(run, run.agent())
         while run.steps < args.steps:
             run.train(min(args.eval_every, args.steps - run.steps))
@@ -485,10 +493,9 @@ def run_learners(args, pool, manager) -> None:
     t0 = time.perf_counter()
     queue = manager.Queue()
     jobs = [(n, s, args, queue) for n in args.learners for s in range(args.seeds)]
-    track, speed = args.task
-    hc_cost, _ = greedy_cost(args, f4._handcoded(), [(track, speed)])
+    hc_cost, _ = greedy_cost(args, f4._handcoded(), args.cells)
     print(
-        f"learners: {len(jobs)} runs of {args.steps} steps on {track} @ {speed:g} m/s "
+        f"learners: {len(jobs)} runs of {args.steps} steps on {task_name(args)} "
         f"(hand-coded greedy cost {hc_cost:.4f})",
         flush=True,
     )
@@ -523,12 +530,19 @@ def to_threshold(curve: list[dict], hc_cost: float) -> tuple[float, float, float
     return math.nan, math.nan, math.nan
 
 
+def task_name(args) -> str:
+    if len(args.cells) == 1:
+        track, speed = args.cells[0]
+        return f"{track} at {speed:g} m/s"
+    return f"Figure 4's schedule ({len(args.cells)} track/speed cells)"
+
+
 def learners_table(results: list[dict], hc_cost: float, args) -> tuple[str, dict]:
-    track, speed = args.task
+    per_cell = " per cell, cost summed over the cells" if len(args.cells) > 1 else ""
     lines = [
-        f"Task: {track} at {speed:g} m/s, simple dynamics, {args.trial_time:g} s trials, "
+        f"Task: {task_name(args)}, simple dynamics, {args.trial_time:g} s trials, "
         f"{args.steps} environment steps per run, greedy evaluation every {args.eval_every} "
-        f"steps on {args.eval_trials} fixed-seed trials (hand-coded cost on them "
+        f"steps on {args.eval_trials} fixed-seed trials{per_cell} (hand-coded cost on them "
         f"{hc_cost:.4f}). Threshold: greedy cost <= {THRESHOLD}x hand-coded. CPU = the run's "
         "own process time for training (evaluation excluded).",
         "",
@@ -588,9 +602,8 @@ def plot_learners(results: list[dict], hc_cost: float, args, path: Path) -> None
     ax.set_yscale("log")
     ax.set_xlabel("environment steps (0.1 s each)")
     ax.set_ylabel("greedy cost / hand-coded cost")
-    track, speed = args.task
     ax.set_title(
-        f"{track} at {speed:g} m/s, simple dynamics: greedy policy every {args.eval_every} steps "
+        f"{task_name(args)}, simple dynamics: greedy policy every {args.eval_every} steps "
         f"({args.eval_trials} fixed-seed {args.trial_time:g} s trials), unsmoothed",
         fontsize=9,
     )
@@ -631,10 +644,17 @@ def parse_args(argv=None) -> argparse.Namespace:
     g.add_argument("--eval-trials", type=int, default=2)
     g.add_argument("--learner-trial-time", type=float, default=60.0)
     g.add_argument("--task", nargs=2, default=["oval", "25"], metavar=("TRACK", "SPEED"))
+    g.add_argument(
+        "--schedule", action="store_true",
+        help="train and evaluate on Figure 4's 9 track/speed cells instead of --task",
+    )  # fmt: skip
     g.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     g.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
     args = p.parse_args(argv)
     args.task = (args.task[0], float(args.task[1]))
+    args.cells = (
+        [(t, float(v)) for v in f4.SPEEDS for t in f4.TRACKS] if args.schedule else [args.task]
+    )
     args.classic_seeds = list(CLASSIC_SEEDS)
     if args.smoke:
         args.dynamics, args.tracks, args.speeds = ["simple"], ["oval", "winding"], [25.0]
@@ -642,6 +662,15 @@ def parse_args(argv=None) -> argparse.Namespace:
         args.seeds, args.steps, args.eval_every, args.eval_trials = 1, 400, 200, 1
         args.learner_trial_time = 10.0
     return args
+
+
+def learner_args(args: argparse.Namespace) -> argparse.Namespace:
+    """The learner part's arguments: the learners' trial length and the simple dynamics (the
+    figure4 helpers read trial_time and dynamics)."""
+    largs = argparse.Namespace(**vars(args))
+    largs.trial_time = args.learner_trial_time
+    largs.dynamics = "simple"
+    return largs
 
 
 def main(argv=None) -> int:
@@ -654,11 +683,7 @@ def main(argv=None) -> int:
         if args.part in ("classic", "all"):
             run_classic(args, pool)
         if args.part in ("learners", "all"):
-            # learner runs use the learners' trial length (figure4 helpers read trial_time)
-            largs = argparse.Namespace(**vars(args))
-            largs.trial_time = args.learner_trial_time
-            largs.dynamics = "simple"
-            run_learners(largs, pool, manager)
+            run_learners(learner_args(args), pool, manager)
     print(f"wrote {args.out_dir}/peers_*.png, .md, .json")
     return 0
 
