@@ -17,9 +17,10 @@ cycle figure_eight/oval/winding x 15/25/35 m/s, tracks fastest, as figure4.py tr
 --eval-every environment steps the greedy policy drives --eval-trials fixed-seed trials per
 cell (the same for every learner and the hand-coded controller); the cost is summed over the
 cells (figure4.py's "all" ratio); "threshold" = the first evaluation whose cost is within 1.5x
-the hand-coded cost on those trials (Figure 4's threshold). SB3 settings: library defaults except net_arch [64, 64] (the 2-core budget: 3x
-cheaper per update than [256, 256]) and a fixed observation scaling (ScaledObs below);
-learner `td3_noise` adds N(0, 0.1) Gaussian action noise (SB3's TD3 default has none).
+the hand-coded cost on those trials (Figure 4's threshold). SB3 settings: library defaults
+except net_arch [64, 64] (the 2-core budget: 3x cheaper per update than [256, 256]) and a
+fixed observation scaling (ScaledObs below); learner `td3_noise` adds N(0, 0.1) Gaussian
+action noise (SB3's TD3 default has none).
 
     .venv/bin/python bench/experiments/peers.py                       # both parts
     .venv/bin/python bench/experiments/peers.py --part classic
