@@ -15,7 +15,7 @@ import pytest
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.averaging import _mark_dirty
 from ibrl_controller.learner.kdtree import KDTree, TreeBuild
-from ibrl_controller.learner.neighbours import _finish, finish_one
+from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish, finish_one
 
 
 def filled(n=400, state_dim=2, action_low=(-1.0,), action_high=(1.0,), seed=0, **kw):
@@ -229,7 +229,8 @@ def test_incremental_rebuild_work_per_change_is_bounded():
         ref = np.sort(((z[None] - zq[:, None]) ** 2).sum(-1), axis=1)[:, :5]
         ref[ref > 4.0] = np.inf
         assert np.allclose(d2, ref, rtol=1e-12)
-    assert changes <= 40 + 1 + 40 // 2 + 5  # started after rebuild_every, done within spread
+    # started after rebuild_every changes, done within BUILD_SPREAD * rebuild_every more
+    assert changes <= 40 + 1 + int(40 * BUILD_SPREAD) + 5
 
 
 def test_njit_falls_back_to_in_memory_compilation_without_a_cache_location(monkeypatch):

@@ -64,14 +64,18 @@ class SizeBound:
             return
         if self.q.memory.count < 0.9 * self.max_instances:  # scores matter near the bound only
             return
-        mem = self.q.memory
-        batch = []
-        while self.dirty_queue and len(batch) < self.score_batch:
+        batch = self._next_dirty(self.score_batch)
+        if len(batch):
+            self._rescore(batch)
+
+    def _next_dirty(self, n: int) -> np.ndarray:
+        """Up to n slots off the dirty queue that are still alive and dirty (oldest first)."""
+        mem, batch = self.q.memory, []
+        while self.dirty_queue and len(batch) < n:
             s = self.dirty_queue.popleft()
             if mem.alive[s] and mem.dirty[s]:
                 batch.append(s)
-        if batch:
-            self._rescore(np.array(batch, np.int64))
+        return np.array(batch, np.int64)
 
     def enforce(self) -> int:
         """Shrink to max_instances; returns how many instances were merged or removed."""
@@ -169,21 +173,23 @@ class SizeBound:
             if mem.alive[s] and ver == mem.score_version[s]:
                 return s
             heapq.heappop(self.heap)
-        # nothing scored yet (e.g. all new): score a batch of alive instances now
-        ids = mem.alive_ids()
-        self._rescore(
-            ids[mem.dirty[ids]][: max(self.score_batch, 1)]
-            if mem.dirty[ids].any()
-            else ids[: self.score_batch]
-        )
+        # no fresh score on the heap (e.g. every instance new): score the next dirty ones now,
+        # off the queue (O(batch), not a scan of the memory: this runs on every merge then)
+        batch = self._next_dirty(max(self.score_batch, 1))
+        self._rescore(batch if len(batch) else mem.alive_ids()[: self.score_batch])
         return self.heap[0][2]
 
     # ------------------------------------------------------------------ operations
     def _average_one(self) -> None:
         q, mem = self.q, self.q.memory
         i = self.lowest()
-        ids, _ = q.index.query(mem.z[i][None], 2, np.inf)
-        j = int(ids[0, 1]) if ids[0, 0] == i else int(ids[0, 0])
+        # its nearest other instance; within tau_k first (a bounded search, ~4x cheaper than an
+        # unbounded one), beyond only if there is none
+        for radius in (q.cfg.tau_k, np.inf):
+            ids, _ = q.index.query(mem.z[i][None], 2, radius)
+            j = int(ids[0, 1]) if ids[0, 0] == i else int(ids[0, 0])
+            if j >= 0:
+                break
         if j < 0:
             raise RuntimeError("averaging needs two instances")
         self._merge(i, j)

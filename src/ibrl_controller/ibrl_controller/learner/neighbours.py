@@ -92,7 +92,11 @@ def _finish_kernel(zq, cand, z, k, r2):
     return ids, d2
 
 
-BUILD_SPREAD = 0.5  # an incremental rebuild is done within this fraction of rebuild_every changes
+# an incremental rebuild is done within BUILD_SPREAD * rebuild_every changes. A longer spread
+# means less build work per change (it sets the p99 step time: ~2,900 units per change at 50k
+# with 0.5) but a longer pending list, which every query scans (~8 ns per point); 1.0 halves
+# the work per change for at most 1,024 pending at the default rebuild_every (docs/learner.md)
+BUILD_SPREAD = 1.0
 
 
 class BruteIndex:
@@ -155,7 +159,7 @@ class NeighbourIndex:
     them; otherwise a second tree indexes y. When ``rebuild_every`` insertions or tombstones
     have accumulated, a new snapshot is taken and indexed *incrementally*: every add or remove
     call advances the copy + build by a fixed number of work units (kdtree.TreeBuild), sized
-    so that it completes within rebuild_every / 2 calls; meanwhile the old tree plus the
+    so that it completes within BUILD_SPREAD * rebuild_every calls; meanwhile the old tree plus the
     pending scan answer every query exactly. At completion the new tree is swapped in:
     snapshot points removed since (slot dead, or reused: birth stamp differs) become
     tombstones, and pending keeps only the instances added after the snapshot."""

@@ -270,14 +270,18 @@ def kth_smallest(a, n, kth):
 
 
 @njit
-def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, grad):
+def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, grad, work):
     """Q(s, a) at one unit action ``ua`` over the candidates cidx[:n_sub] (ascending; the
     others are known to lie beyond tau_k); writes dQ/da into ``grad``. rel_a = A_c,
     b2 = 2 B_c (da, C), m = M (see _BeamEvaluator): d2_c = A_c + 2 a.B_c + a^T M a,
     w_c = exp(-d2_c) over the k nearest within tau_k (kernel.py),
-    dQ/da = -2 [sum_c w_c Q_c B_c - Q sum_c w_c B_c + (sum_c w_c Q_c - Q sum_c w_c) M a] / W."""
+    dQ/da = -2 [sum_c w_c Q_c B_c - Q sum_c w_c B_c + (sum_c w_c Q_c - Q sum_c w_c) M a] / W.
+    ``work``: (3, da) scratch (no allocation per evaluation)."""
     da = b2.shape[0]
-    uam = np.zeros(da)
+    uam, sb, sqb = work[0], work[1], work[2]
+    uam[:] = 0.0
+    sb[:] = 0.0
+    sqb[:] = 0.0
     for i in range(da):
         for j in range(da):
             uam[j] += ua[i] * m[i, j]
@@ -297,8 +301,6 @@ def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp,
         cut = kth_smallest(tmp, n_in, k - 1)
     s0 = 0.0
     s1 = 0.0
-    sb = np.zeros(da)
-    sqb = np.zeros(da)
     for t in range(n_in):
         d = sel[t]
         if d <= cut:
@@ -363,6 +365,7 @@ def _argsup_kernel(
     lnorm = np.sqrt(np.trace(m))
     tau = np.sqrt(tau2)
     g_row = np.empty(da)
+    work = np.empty((3, da))
     ng = grid.shape[0] + 1
     pts = np.empty((ng, da))
     qg = np.empty(ng)
@@ -397,7 +400,7 @@ def _argsup_kernel(
     for r in range(ng):
         cidx, n_c = (lists[r], counts[r]) if da == 1 else (every, nc)
         qg[r] = _beam_q(
-            pts[r], cidx, n_c, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row
+            pts[r], cidx, n_c, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row, work
         )
         gg[r] = g_row
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
@@ -424,8 +427,13 @@ def _argsup_kernel(
                 continue
             any_active = True
             n_sub = 0
-            if da == 1:  # trials lie in [a - h, a + h]: the candidates whose interval meets it
-                a_lo, a_hi = ua[b, 0] - h[b], ua[b, 0] + h[b]
+            if da == 1:  # trials lie in [a, a + h] (or [a - h, a], by the gradient's sign):
+                # the candidates whose interval meets it
+                a_lo, a_hi = ua[b, 0], ua[b, 0]
+                if g[b, 0] > 0.0:
+                    a_hi += h[b]
+                else:
+                    a_lo -= h[b]
                 for c in range(nc):
                     if lo[c] <= a_hi and hi[c] >= a_lo:
                         sub[n_sub] = c
@@ -447,7 +455,8 @@ def _argsup_kernel(
                 for i in range(da):
                     trial[i] = min(max(ua[b, i] + step * g[b, i], -1.0), 1.0)
                 qt = _beam_q(
-                    trial, sub, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row
+                    trial, sub, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row,
+                    work,
                 )
                 if qt > best_q or f == 0:  # first maximum, as argmax
                     best_q, best_f = qt, f
