@@ -129,6 +129,21 @@ def test_scores_kernel_matches_numpy_reference():
     assert np.allclose(got, ref, rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.parametrize("prior", [{}, {"prior_weight": 0.2, "prior_q": -1.5}])
+def test_value_kernel_matches_kernel_regression(prior):
+    """QFunction.value_at (compiled, one row) = regress_at (numpy) for every table choice,
+    with and without the prior pseudo-instance, including an empty neighbourhood."""
+    ag = filled(**prior)
+    rng = np.random.default_rng(4)
+    x = np.vstack([rng.uniform(-1, 1, (30, 3)), [[50.0, 50.0, 1.0]]])  # the last: no neighbour
+    ids, d2 = ag.q.neighbours(x)
+    assert np.all(ids[-1] < 0)
+    for table in (None, 0, 1, "min", np.int64(1)):
+        ref = ag.q.regress_at(ids, d2, table)[0]
+        got = [ag.q.value_at(ids[r], d2[r], table) for r in range(len(x))]
+        assert np.allclose(got, ref, rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("table", [None, 0, 1])
 def test_td_update_kernel_matches_numpy_reference(table):
     ag = filled(visit_exponent=0.5, prior_weight=0.1)

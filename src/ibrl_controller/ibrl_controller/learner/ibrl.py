@@ -136,7 +136,7 @@ class IBRLLearner:
         else:
             ids, d2 = q.index.query(q.to_z(x[None]), self.cfg.k_neighbours, self.cfg.tau_k)
         version = q.structure_version  # the neighbour set is valid until the next change
-        q_next = float(q.regress_at(ids, d2, other)[0][0])
+        q_next = q.value_at(ids[0], d2[0], other)
         if self._prev is not None:
             self._learn(reward + self.cfg.gamma * q_next)
         self.t += 1

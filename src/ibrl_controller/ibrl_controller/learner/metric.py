@@ -128,13 +128,18 @@ class Metric:
 
     def td_step_terms(self, alpha: float, error: float, coef: np.ndarray, du: np.ndarray) -> None:
         """td_step with dQ/dSigma = -sum_i coef_i du_i du_i^T (kernel.grad_sigma, coef_i =
-        p_i (Q_i - Q)); the diagonal mode forms only the diagonal."""
+        p_i (Q_i - Q)): the numpy form of td_step_gram."""
+        self.td_step_gram(alpha, error, np.einsum("k,ki,kj->ij", coef, du, du))
+
+    def td_step_gram(self, alpha: float, error: float, gram: np.ndarray) -> None:
+        """td_step with dQ/dSigma = -gram (gram = sum_i coef_i du_i du_i^T, from the compiled
+        TD update); the diagonal mode uses only its diagonal."""
         if self.mode == "off" or self.lr == 0.0:
             return
         if self.mode != "diagonal":
-            self.td_step(alpha, error, -np.einsum("k,ki,kj->ij", coef, du, du))
+            self.td_step(alpha, error, -gram)
             return
-        step = (self.lr * alpha * error) * -(coef @ (du * du))  # diagonal of the full step
+        step = (self.lr * alpha * error) * -np.diagonal(gram)  # diagonal of the full step
         norm = np.sqrt(step @ step)
         pend = np.diagonal(self.pending)
         cap = self.max_step * np.sqrt(pend @ pend)  # pending stays diagonal in this mode

@@ -168,6 +168,16 @@ class QFunction:
     def regress_at(self, ids, d2, table=None) -> tuple[np.ndarray, np.ndarray]:
         return regress(d2, self.values_of(ids, table), self.cfg.prior_q, self.cfg.prior_weight)
 
+    def value_at(self, ids: np.ndarray, d2: np.ndarray, table=None) -> float:
+        """Q of one query from its neighbour row (ids, d2), as regress_at(...)[0][0], compiled
+        (the per-step bootstrap value; no temporary arrays)."""
+        code = _TABLE_CODE.get(table, table) if self.n_tables > 1 else 0
+        return _value_kernel(
+            np.ascontiguousarray(ids, np.int64).reshape(-1),
+            np.ascontiguousarray(d2, np.float64).reshape(-1),
+            self.memory.q, int(code), self.cfg.prior_q, self.cfg.prior_weight,
+        )  # fmt: skip
+
     def predict(self, x, table: int | str | None = None) -> np.ndarray:
         """Q(x) for rows of x = [s, a] (batch); table None = mean of the value tables."""
         ids, d2 = self.neighbours(x)
@@ -212,16 +222,15 @@ class QFunction:
         None updates every table toward the same target. Returns (E, Q(x) before)."""
         cfg, mem = self.cfg, self.memory
         ids = np.ascontiguousarray(ids, np.int64)
-        err0, q0, slots, p, deltas, v_used = _td_update_kernel(
+        gram = learn_metric and self.metric.mode != "off"
+        err0, q0, slots, p_full, deltas, g = _td_update_kernel(
             ids, np.ascontiguousarray(d2, np.float64), mem.q, mem.visits, mem.last_used,
             -1 if table is None else int(table), float(target), float(alpha), cfg.prior_weight,
             cfg.prior_q, cfg.visit_exponent, cfg.alpha_instance_floor, int(self.stamp),
+            np.ascontiguousarray(x, np.float64), mem.x, self.scaler.scale, gram,
         )  # fmt: skip
-        if learn_metric and len(slots) and self.metric.mode != "off":
-            du = (x - mem.x[slots]) / self.scaler.scale
-            self.metric.td_step_terms(alpha, err0, p * (v_used - q0), du)
-        p_full = np.zeros(len(ids))
-        p_full[ids >= 0] = p
+        if gram and len(slots):
+            self.metric.td_step_gram(alpha, err0, g)
         self.last_weights = (ids, p_full)  # for the agent's eligibility trace
         if len(slots):
             self.size_bound.mark_dirty(slots)
@@ -450,14 +459,49 @@ class QFunction:
 
 # ---------------------------------------------------------------- compiled kernels (numba)
 
+_TABLE_CODE = {None: -1, "min": -2}  # value_at's table argument: an index, mean (-1), min (-2)
+
+
+@njit
+def _value_kernel(ids, d2, qtab, code, q0, w0):
+    """kernel.regress for one row: Q = (w0 Q0 + sum_i w_i Q_i) / (w0 + sum_i w_i) over the
+    valid neighbours, Q_i from table ``code`` (-1: mean of the tables, -2: their min)."""
+    total = w0
+    acc = 0.0
+    for c in range(len(ids)):
+        if ids[c] < 0:
+            continue
+        w = np.exp(-d2[c])
+        if w > 0.0:
+            s = ids[c]
+            if code >= 0:
+                v = qtab[code, s]
+            elif code == -1:
+                v = 0.0
+                for t in range(qtab.shape[0]):
+                    v += qtab[t, s]
+                v /= qtab.shape[0]
+            else:
+                v = qtab[0, s]
+                for t in range(1, qtab.shape[0]):
+                    v = min(v, qtab[t, s])
+            total += w
+            acc += w * v
+    if total <= 0.0:
+        return q0
+    return (acc + w0 * q0) / total
+
+
 
 @njit
 def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0, prior_q,
-                      vexp, afloor, stamp):  # fmt: skip
+                      vexp, afloor, stamp, x, xs, scale, want_gram):  # fmt: skip
     """Eq. 2 for one neighbour set, in place: Q_i += alpha_i E w_i / (w0 + sum_j w_j) with
     E = target - Q(x) per updated table (table -1: every table), alpha_i as
     schedules.per_instance_alpha; visits += p; last_used = stamp. Returns (E and Q(x) of the
-    first updated table, slots, p, deltas (n_tables, n), that table's values before)."""
+    first updated table, slots, p per neighbour column (0 where ids < 0), deltas (n_tables,
+    n), and if want_gram the Sigma-gradient Gram matrix G = sum_i p_i (Q_i - Q) du_i du_i^T,
+    du_i = (x - x_i) / scale, of that table before the update: dQ/dSigma = -G, kernel.py)."""
     n_tab = qtab.shape[0]
     n = 0
     for c in range(len(ids)):
@@ -500,10 +544,27 @@ def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0
             err0, q0 = err, q
         for j in range(n):
             deltas[t, j] = (a_i[j] * err) * p[j]
+    d = xs.shape[1]
+    gram = np.zeros((d, d))
+    if want_gram:
+        du = np.empty(d)
+        for j in range(n):
+            coef = p[j] * (v_used[j] - q0)
+            for a in range(d):
+                du[a] = (x[a] - xs[slots[j], a]) / scale[a]
+            for a in range(d):
+                for b in range(d):
+                    gram[a, b] += coef * du[a] * du[b]
     for j in range(n):
         s = slots[j]
         for t in range(n_tab):
             qtab[t, s] += deltas[t, j]
         visits[s] += p[j]
         last_used[s] = stamp
-    return err0, q0, slots, p, deltas, v_used
+    p_full = np.zeros(len(ids))
+    j = 0
+    for c in range(len(ids)):
+        if ids[c] >= 0:
+            p_full[c] = p[j]
+            j += 1
+    return err0, q0, slots, p_full, deltas, gram

@@ -74,7 +74,7 @@ class ValuePropagation:
         cand = search.candidates(s)
         a = search.argsup(s, table, None, cand)
         ids, d2 = search.neighbours_at(cand, a)
-        v = float(self.q.regress_at(ids, d2, other)[0][0])
+        v = self.q.value_at(ids[0], d2[0], other)
         return v, a, bool(np.any(ids >= 0))
 
     def __call__(self, x: np.ndarray) -> Backup:
