@@ -96,7 +96,7 @@ def test_peers_schedule_trains_and_evaluates_on_every_figure4_cell():
     import peers
 
     argv = ["--part", "learners", "--schedule", "--smoke", "--learners", "ibrl"]
-    args = peers.learner_args(peers.parse_args(argv))
+    args = peers.learner_args(peers.f4.resolve_configs(peers.parse_args(argv)))
     args.trial_time = 2.0
     assert args.cells == [(t, v) for v in (15.0, 25.0, 35.0)
                           for t in ("figure_eight", "oval", "winding")]  # fmt: skip

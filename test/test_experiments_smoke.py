@@ -9,6 +9,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "bench" / "experiments" / "figure4.py"
 
@@ -111,3 +113,30 @@ def test_table1_smoke_complex_dynamics_per_cell(tmp_path):
         assert len(r["final"]) == 1
         if name == "prioritized_sweeping":
             assert set(r["planner"]) == {"updates", "skipped", "model_error"}
+
+
+def test_workers_build_their_configuration_from_what_the_parent_read(tmp_path):
+    """resolve_configs reads the parameter files once (parent process); editing a file
+    afterwards does not reach the runs, and the resolved parameters serialise into the JSON."""
+    import shutil
+
+    sys.path.insert(0, str(SCRIPT.parent))
+    import figure4 as f4
+
+    cfg, planner = tmp_path / "controller.yaml", tmp_path / "planner.yaml"
+    shutil.copy(ROOT / "config" / "ibrl_controller.yaml", cfg)
+    shutil.copy(ROOT / "config" / "planner.yaml", planner)
+    args = f4.parse_args(["--config", str(cfg), "-p", "learner.bandwidth=0.2",
+                          "--planner-config", str(planner), "-P", "budget_updates=3"])  # fmt: skip
+    with pytest.raises(RuntimeError, match="resolve_configs"):
+        f4._core(0, args)  # an unresolved configuration is refused
+    f4.resolve_configs(args)
+    cfg.write_text("ibrl_controller_node:\n  ros__parameters:\n    no_such_key: 1\n")
+    planner.write_text("not: [a, planner, file\n")
+    learner = f4.LEARNERS["prioritized_sweeping"](3, args)
+    assert learner.core.cfg.learner.bandwidth == 0.2 and learner.core.cfg.seed == 3
+    assert learner.core.cfg.mode == "learn" and learner.planner.cfg.budget_updates == 3
+    json.loads(json.dumps(vars(args)))
+    bad = f4.parse_args(["--config", str(cfg)])
+    with pytest.raises(ValueError, match="no_such_key"):
+        f4.resolve_configs(bad)  # a bad file fails in the parent, before any worker starts

@@ -77,13 +77,31 @@ class Learner:
                     model_error=float(s.model_error))  # fmt: skip
 
 
-def _core(seed: int, args: argparse.Namespace):
-    from ibrl_controller.controller import ControllerCore, load_controller_config
+def resolve_configs(args: argparse.Namespace) -> argparse.Namespace:
+    """Read the parameter files once, in the parent process, into plain dicts on ``args``
+    (controller_params, planner_params): the workers build their configurations from them, so
+    a file edited during a long run cannot reach a run in progress (a 120-trial run was once
+    lost that way), and the results' JSON records the exact parameters."""
+    from ibrl_controller.controller import controller_config_from_params, load_controller_params
+    from ibrl_controller.planning import PlannerConfig
 
-    config = load_controller_config(args.config, parse_overrides(args.param))
-    config.seed = seed
-    config.mode = "learn"
-    return ControllerCore(config)
+    args.controller_params = load_controller_params(args.config, parse_overrides(args.param))
+    controller_config_from_params(dict(args.controller_params))  # bad parameters fail here
+    if getattr(args, "planner_config", None):
+        overrides = parse_overrides(getattr(args, "planner_param", []))
+        args.planner_params = PlannerConfig.yaml_params(args.planner_config, overrides)
+        PlannerConfig.from_dict(dict(args.planner_params))
+    return args
+
+
+def _core(seed: int, args: argparse.Namespace):
+    from ibrl_controller.controller import ControllerCore, controller_config_from_params
+
+    if getattr(args, "controller_params", None) is None:
+        raise RuntimeError("figure4.resolve_configs(args) must run in the parent process first")
+    return ControllerCore(
+        controller_config_from_params({**args.controller_params, "seed": seed, "mode": "learn"})
+    )
 
 
 def model_free(seed: int, args: argparse.Namespace) -> Learner:
@@ -101,10 +119,8 @@ def planning(strategy: str) -> Callable[[int, argparse.Namespace], Learner]:
     def build(seed: int, args: argparse.Namespace) -> Learner:
         from ibrl_controller.planning import PlannerConfig, PlanningController
 
-        overrides = {**parse_overrides(args.planner_param), "strategy": strategy, "seed": seed}
-        ctl = PlanningController.build(
-            _core(seed, args), PlannerConfig.from_yaml(args.planner_config, overrides)
-        )
+        params = {**args.planner_params, "strategy": strategy, "seed": seed}
+        ctl = PlanningController.build(_core(seed, args), PlannerConfig.from_dict(params))
         return Learner(ctl, ctl.core, ctl.planner)
 
     return build
@@ -520,6 +536,7 @@ def main(argv=None) -> int:
             setattr(args, key, saved["args"].get(key, getattr(args, key)))
         plot(saved["runs"], args, out / f"{args.stem}.png")
         return 0
+    resolve_configs(args)
     t0 = time.perf_counter()
     # the longest runs (planning) first, one job at a time per worker: the pool balances
     order = sorted(args.learners, key=lambda n: n == "model_free")

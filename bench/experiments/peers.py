@@ -677,7 +677,7 @@ def learner_args(args: argparse.Namespace) -> argparse.Namespace:
 def main(argv=None) -> int:
     from multiprocessing import Manager, get_context
 
-    args = parse_args(argv)
+    args = f4.resolve_configs(parse_args(argv))  # parameter files read once, here
     Path(args.out_dir).mkdir(parents=True, exist_ok=True)
     ctx = get_context("spawn")  # no forked torch / BLAS thread state
     with Manager() as manager, ctx.Pool(max(1, args.workers)) as pool:

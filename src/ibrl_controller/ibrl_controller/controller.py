@@ -241,8 +241,9 @@ def controller_config_from_params(params: dict[str, Any]) -> ControllerConfig:
     return ControllerConfig.from_dict(own)
 
 
-def load_controller_config(path, overrides: dict[str, Any] | None = None) -> ControllerConfig:
-    """The controller section of a ROS parameter file (config/ibrl_controller.yaml)."""
+def load_controller_params(path, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The controller's parameters in a ROS parameter file (config/ibrl_controller.yaml), as
+    a plain dict, with ``overrides`` applied (not yet validated)."""
     import yaml
 
     with open(path, encoding="utf-8") as fh:
@@ -252,4 +253,9 @@ def load_controller_config(path, overrides: dict[str, Any] | None = None) -> Con
     except (KeyError, TypeError):
         raise ValueError(f"{path}: expected '{NODE_NAME}: ros__parameters: ...'") from None
     params.update(overrides or {})
-    return controller_config_from_params(params)
+    return params
+
+
+def load_controller_config(path, overrides: dict[str, Any] | None = None) -> ControllerConfig:
+    """The controller section of a ROS parameter file (config/ibrl_controller.yaml)."""
+    return controller_config_from_params(load_controller_params(path, overrides))

@@ -92,7 +92,12 @@ class PlannerConfig:
 
     @classmethod
     def from_yaml(cls, path, overrides: dict | None = None) -> PlannerConfig:
-        """The planner_node section of a ROS parameter file (config/planner.yaml); the
+        """The planner_node section of a ROS parameter file (config/planner.yaml)."""
+        return cls.from_dict(cls.yaml_params(path, overrides))
+
+    @classmethod
+    def yaml_params(cls, path, overrides: dict | None = None) -> dict:
+        """from_yaml's parameters as a plain dict (overrides applied, not yet validated); the
         node-only keys (features, stats_period, load_checkpoint) are left out."""
         import dataclasses
 
@@ -105,8 +110,7 @@ class PlannerConfig:
         except (KeyError, TypeError):
             raise ValueError(f"{path}: expected 'planner_node: ros__parameters: ...'") from None
         known = {f.name for f in dataclasses.fields(cls)}
-        params = {k: v for k, v in params.items() if k in known}
-        return cls.from_dict({**params, **(overrides or {})})
+        return {**{k: v for k, v in params.items() if k in known}, **(overrides or {})}
 
     @classmethod
     def from_dict(cls, data: dict) -> PlannerConfig:
