@@ -33,12 +33,12 @@ from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-ROOT = Path(__file__).resolve().parents[2]
-for _pkg in ("ibrl_controller", "highway_sim"):
-    if str(ROOT / "src" / _pkg) not in sys.path:
-        sys.path.insert(0, str(ROOT / "src" / _pkg))
-
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import figure4 as f4  # noqa: E402  (puts src/ on sys.path; parse_overrides)
 import numpy as np  # noqa: E402
+
+ROOT = f4.ROOT
 
 SCENARIOS = ("steady", "sinusoidal", "braking")
 EVAL_SEED = 1000
@@ -60,43 +60,36 @@ PLANNER_STRUCTURE = [
 ]
 
 
-def parse_overrides(items: list[str]) -> dict:
+def resolve_configs(args) -> None:
+    """config/ibrl_controller.yaml, then config/ibrl_tracking.yaml, then -p overrides, and
+    config/planner.yaml: read once here, in the parent process, into plain dicts that the
+    workers build their configurations from (figure4.resolve_configs' reason)."""
     import yaml
 
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"-p expects NAME=VALUE, got {item!r}")
-        out[name.strip()] = yaml.safe_load(value)
-    return out
-
-
-def controller_config(args, seed: int):
-    """config/ibrl_controller.yaml, then config/ibrl_tracking.yaml, then -p overrides."""
-    import yaml
-
-    from ibrl_controller.controller import NODE_NAME, load_controller_config
+    from ibrl_controller.controller import NODE_NAME, load_controller_params
+    from ibrl_controller.planning import PlannerConfig
 
     tracking = yaml.safe_load((ROOT / "config" / "ibrl_tracking.yaml").read_text())
-    overrides = {**tracking[NODE_NAME]["ros__parameters"], **parse_overrides(args.param)}
-    config = load_controller_config(ROOT / "config" / "ibrl_controller.yaml", overrides)
-    config.seed, config.mode = seed, "learn"
-    return config
+    overrides = {**tracking[NODE_NAME]["ros__parameters"], **f4.parse_overrides(args.param)}
+    args.controller_params = load_controller_params(
+        ROOT / "config" / "ibrl_controller.yaml", overrides
+    )
+    args.planner_params = PlannerConfig.yaml_params(ROOT / "config" / "planner.yaml")
 
 
 def make_agent(kind: str, args, seed: int):
     """(agent that trains, ControllerCore evaluated greedily) for a learner kind."""
-    from ibrl_controller.controller import ControllerCore
+    from ibrl_controller.controller import ControllerCore, controller_config_from_params
 
-    core = ControllerCore(controller_config(args, seed))
+    params = {**args.controller_params, "seed": seed, "mode": "learn"}
+    core = ControllerCore(controller_config_from_params(params))
     if kind == "model_free":
         return core, core
     from ibrl_controller.planning import Planner, PlannerConfig, PlanningController
 
     overrides = {"strategy": kind, "seed": seed, "structure": PLANNER_STRUCTURE, "terminal": "",
                  "budget_updates": args.planner_updates}  # fmt: skip
-    cfg = PlannerConfig.from_yaml(ROOT / "config" / "planner.yaml", overrides)
+    cfg = PlannerConfig.from_dict({**args.planner_params, **overrides})
     lo, hi = core.features.nominal_ranges()
     planner = Planner.build(core.learner, cfg, state_names=core.features.names,
                             state_scale=(hi - lo) / 2)  # fmt: skip
@@ -260,6 +253,7 @@ def main(argv=None) -> int:
         return replot(Path(args.replot), args)
     if args.smoke:
         args.seeds, args.trials, args.eval_trials, args.trial_time = 1, 6, 1, 8.0
+    resolve_configs(args)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # the slowest first (prioritized sweeping: ~10x the model-free CPU per step)
