@@ -80,12 +80,14 @@ def brute_knn(points, alive, q, k, r2, nd):
     return sel, d2[sel]
 
 
-@pytest.mark.parametrize("leafsize", [1, 4, 16])
-def test_kdtree_knn_equals_brute_force_with_tombstones_and_projection(leafsize):
+@pytest.mark.parametrize("leafsize, split_dims", [(1, None), (4, None), (16, None), (4, 3)])
+def test_kdtree_knn_equals_brute_force_with_tombstones_and_projection(leafsize, split_dims):
     rng = np.random.default_rng(3)
     pts = rng.normal(size=(500, 5))
     pts[10:20] = pts[0]  # duplicates: a big leaf must still be exact
-    tree = KDTree.build(pts, leafsize)
+    tree = KDTree.build(pts, leafsize, split_dims)
+    if split_dims is not None:  # splits along the leading axes only
+        assert set(tree.nodes[tree.nodes[:, 2] >= 0, 2]) <= set(range(split_dims))
     alive = rng.random(500) > 0.2
     ids = np.arange(500) + 1000  # slots differ from rows
     tree.set_slots(ids, alive)

@@ -22,8 +22,12 @@ _SAMPLE = 31  # points sampled per node to choose the split dimension and value
 class TreeBuild:
     """An in-progress build over a fixed snapshot of points (rows of ``points``)."""
 
-    def __init__(self, points: np.ndarray, leafsize: int) -> None:
+    def __init__(self, points: np.ndarray, leafsize: int, split_dims: int | None = None) -> None:
         n = len(points)
+        # split only along the first split_dims axes (default all): a tree over z = (state,
+        # action) split along the state axes prunes a state-only (candidate) ball query in
+        # every node, and a full (state, action) query about as well as a tree split on all
+        self.split_dims = points.shape[1] if split_dims is None else int(split_dims)
         # ``points`` (C-contiguous float64, owned by the build) are permuted in place, for
         # sequential scans; perm[p] = the snapshot row now at position p
         self.points = points
@@ -62,7 +66,7 @@ class TreeBuild:
             target = self.work + units if np.isfinite(units) else np.iinfo(np.int64).max
             self.done = _build_run(
                 self.points, self.perm, self.nodes, self.split, self.queue, self.ctr,
-                self.leafsize, int(target),
+                self.leafsize, int(target), self.split_dims,
             )  # fmt: skip
         return self.done
 
@@ -86,8 +90,8 @@ class KDTree:
         self.slots = np.full(self.n, -1, np.int64)
 
     @classmethod
-    def build(cls, points: np.ndarray, leafsize: int) -> KDTree:
-        return TreeBuild(np.array(points, np.float64, order="C"), leafsize).finish()
+    def build(cls, points: np.ndarray, leafsize: int, split_dims: int | None = None) -> KDTree:
+        return TreeBuild(np.array(points, np.float64, order="C"), leafsize, split_dims).finish()
 
     def snapshot_points(self) -> np.ndarray:
         """The points in snapshot order (rows as given to the build)."""
@@ -136,8 +140,9 @@ def knn_many(tree: KDTree | None, zq, k, r2, pend_slots, pend_pts):
 
 
 @njit
-def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target):
-    """Advance the build until ctr[6] (work) reaches target or the tree is complete."""
+def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target, split_dims):
+    """Advance the build until ctr[6] (work) reaches target or the tree is complete; nodes
+    split along the widest of the first split_dims axes."""
     d = pts.shape[1]
     while ctr[6] < target:
         node = ctr[3]
@@ -153,7 +158,7 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target):
             ns = min(m, _SAMPLE)
             stride = m // ns
             best_dim, best_spread = 0, -1.0
-            for j in range(d):
+            for j in range(split_dims):
                 lo, hi = np.inf, -np.inf
                 for t in range(ns):
                     v = pts[s + t * stride, j]

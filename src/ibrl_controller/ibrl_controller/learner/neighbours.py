@@ -470,7 +470,9 @@ class _Rebuild:
         self.filled = e
         if e == len(self.ids) and not self.builds:
             leaf = self.index.leafsize
-            self.builds = (TreeBuild(self.points, leaf),)
+            # a diagonal Sigma: the z tree also answers the candidate (state-only) queries, so
+            # it splits along the state axes only
+            self.builds = (TreeBuild(self.points, leaf, self.index.state_dims),)
             if self.points_y is not None:
                 self.builds += (TreeBuild(self.points_y, leaf),)
 
