@@ -5,8 +5,9 @@ only on the long straight, then drive the winding track again.
 what they learned elsewhere (the curves); an instance-based Q keeps its instances. Each run:
 
   phase A  --phase-a environment steps on `winding`, speeds cycled (--speeds, 60 s trials)
-  phase B  --phase-b environment steps on `straight` (10 km), the same speeds
-  greedy evaluation every --eval-every steps on `winding` (and `straight`), --eval-trials
+  phase B  --phase-b environment steps on `straight` (10 km), the same speeds (--track-b
+           winding: the control run, phase B without the shift of the data)
+  greedy evaluation every --eval-every steps on `winding` (and the phase B track), --eval-trials
   fixed-seed trials per speed, the same trials for every learner and the hand-coded controller
 
 Learners: model-free IBRL (config/ibrl_controller.yaml, as figure4.py) and SAC from
@@ -129,7 +130,7 @@ def analyse(results: list[dict], hc: dict, args) -> tuple[str, dict]:
         f"{args.trial_time:g} s trials. Greedy cost on {args.track_a} = sum over the speeds of "
         f"the mean cost of {args.eval_trials} fixed-seed trials (hand-coded: {hc['a']:.4f}); "
         f"on {args.track_b} one trial per speed (hand-coded: {hc['b']:.4f}). "
-        "Drop = cost after B / cost after A on winding (> 1: worse after the straight).",
+        f"Drop = cost after B / cost after A on winding (> 1: worse after {args.track_b}).",
         "",
         f"| learner | seed | {args.track_a} after A (x hc) | best in A (x hc) | "
         f"{args.track_a} after B (x hc) | worst in B (x hc) | drop after B / after A | "
@@ -210,7 +211,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--fifo-seeds", type=int, default=None, help="seeds of `sac_fifo` (--sac-seeds)")
     p.add_argument("--speeds", nargs="+", type=float, default=[15.0, 25.0])
     p.add_argument("--phase-a", type=int, default=24000, help="steps on the winding track")
-    p.add_argument("--phase-b", type=int, default=72000, help="steps on the straight")
+    p.add_argument("--phase-b", type=int, default=72000, help="steps on --track-b")
+    p.add_argument(
+        "--track-b", default="straight",
+        help="phase B's track; `winding` is the control run: the same number of steps without "
+        "the shift of the data, so what changes is the learner's own drift, not forgetting",
+    )  # fmt: skip
     p.add_argument("--eval-every", type=int, default=6000)
     p.add_argument("--eval-trials", type=int, default=2)
     p.add_argument("--fifo-buffer", type=int, default=None, help="default: --phase-a")
@@ -229,7 +235,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         args.seeds, args.phase_a, args.phase_b, args.eval_every = 1, 200, 200, 200
         args.eval_trials, args.trial_time, args.speeds = 1, 10.0, [25.0]
         args.learners, args.sac_seeds = ["ibrl", "sac"], 1
-    args.track_a, args.track_b, args.dynamics = "winding", "straight", "simple"
+    args.track_a, args.dynamics = "winding", "simple"
     if args.sac_seeds is None:
         args.sac_seeds = args.seeds
     if args.fifo_seeds is None:
