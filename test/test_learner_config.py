@@ -21,6 +21,15 @@ def test_unknown_key_is_refused_by_name():
         LearnerConfig.from_dict({"tau_kk": 1.0})
 
 
+def test_unquoted_yaml_boolean_for_a_string_field_says_to_quote_it():
+    import yaml
+
+    value = yaml.safe_load("off")  # what `-p learner.sigma_mode=off` or an unquoted file gives
+    with pytest.raises(ConfigError, match=r"sigma_mode=False: must be a string .*quote it"):
+        LearnerConfig.from_dict({"sigma_mode": value})
+    assert LearnerConfig.from_dict({"sigma_mode": yaml.safe_load('"off"')}).sigma_mode == "off"
+
+
 @pytest.mark.parametrize(
     "key,value",
     [

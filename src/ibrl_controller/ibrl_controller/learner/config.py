@@ -112,7 +112,11 @@ class LearnerConfig:
                     raise ConfigError(f"{f.name}={v!r}: must be an integer")
                 setattr(self, f.name, int(v))
             elif f.type in ("str", str) and not isinstance(v, str):
-                raise ConfigError(f"{f.name}={v!r}: must be a string")
+                hint = (
+                    " (YAML reads unquoted off/on/yes/no as booleans: quote it, "
+                    f"{f.name}: \"off\")" if isinstance(v, bool) else ""
+                )  # fmt: skip
+                raise ConfigError(f"{f.name}={v!r}: must be a string{hint}")
 
         need(0.0 <= self.gamma < 1.0, "gamma", "must be in [0, 1)")
         need(
