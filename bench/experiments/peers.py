@@ -604,7 +604,7 @@ def plot_learners(results: list[dict], hc_cost: float, args, path: Path) -> None
     ax.set_xlabel("environment steps (0.1 s each)")
     ax.set_ylabel("greedy cost / hand-coded cost")
     ax.set_title(
-        f"{task_name(args)}, simple dynamics: greedy policy every {args.eval_every} steps "
+        f"{task_name(args)}, simple dynamics:\ngreedy policy every {args.eval_every} steps "
         f"({args.eval_trials} fixed-seed {args.trial_time:g} s trials), unsmoothed",
         fontsize=9,
     )
