@@ -247,6 +247,23 @@ def test_missing_input_gives_the_safe_command_and_a_warning(make_node, spin_unti
     assert spin_until(lambda: controller.safe_commands >= n + 2, timeout=3)
 
 
+def test_no_safe_command_while_waiting_for_nodes(make_node, spin_until):
+    """wait_for_nodes holds every answer back, the watchdog's too: to a lockstep simulator a
+    safe command is an answer (it drove whole trials unlearned before the recorder came)."""
+    controller = make_node(IBRLControllerNode, parameter_overrides=_params(
+        state_timeout=0.2, wait_for_nodes=["late_recorder"]))  # fmt: skip
+    feeder = Feeder(make_node, spin_until)
+    feeder.wait_connected(controller)
+    first = feeder.messages(feeder.sim.reset())  # a trial's first step (no reward yet)
+    feeder.send(first, expect_command=False)
+    spin_until(lambda: False, timeout=1.0)  # five state timeouts
+    assert feeder.commands.messages == [] and controller.safe_commands == 0
+    late = make_node("late_recorder")  # the awaited node subscribes: answers start
+    late.create_subscription(VehicleCommand, "/vehicle/command", lambda m: None, STATE_QOS)
+    assert spin_until(lambda: controller.pub_command.get_subscription_count() >= 2, timeout=10)
+    feeder.send(first)  # a lockstep re-send of the same state: answered now
+
+
 def test_checkpoint_reload_gives_identical_commands(make_node, spin_until, tmp_path):
     # a learner trained headless, saved
     config = ControllerConfig(seed=5)

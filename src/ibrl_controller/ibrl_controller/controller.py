@@ -221,8 +221,8 @@ NODE_PARAMETERS = {
     "rerun_q_period": (10, "[trials] update the Q views every N trials"),
     "wait_for_nodes": (
         [""],
-        "answer no state until these nodes subscribe to /vehicle/command "
-        "(e.g. ['recorder'], so a bag misses no command; [''] = none)",
+        "answer no state (no safe command either) until these nodes subscribe to "
+        "/vehicle/command (e.g. ['recorder'], so a bag misses no command; [''] = none)",
     ),
 }
 NODE_ONLY_KEYS = tuple(NODE_PARAMETERS)

@@ -9,10 +9,11 @@ mode); publishes /vehicle/command, /ibrl/transition (for the planner) and /ibrl/
 Safety: a non-finite or inconsistent message is rejected before it reaches the learner; when
 no step completes for `state_timeout` s (no state, or a state whose lane geometry or reward
 never comes) the node publishes the safe command (straight, coast) with a warning, stamped
-with the newest state's (trial, step); every published command is finite and within the
-configured limits. A bad parameter (or an unknown one, e.g. a typo in a parameter file) stops
-the node at start with a message naming it (exit status 2). The learner is checkpointed every
-`checkpoint_period` trials and on shutdown (SIGINT / SIGTERM; atomic writes).
+with the newest state's (trial, step), except while `wait_for_nodes` holds answers back; every
+published command is finite and within the configured limits. A bad parameter (or an
+unknown one, e.g. a typo in a parameter file) stops the node at start with a message naming
+it (exit status 2). The learner is checkpointed every `checkpoint_period` trials and on
+shutdown (SIGINT / SIGTERM; atomic writes).
 
 Latency: the wall time from a state's reception (the middleware's stamp) to the publication
 of its command is kept in a ring buffer (`latencies`, seconds) for bench/bench_stack.py.
@@ -256,9 +257,13 @@ class IBRLControllerNode(Node):
     def _watchdog(self) -> None:
         """No step completed for state_timeout: the safe command, stamped with the newest
         state's (trial, step). A lockstep simulator ignores it for a step already answered
-        (it re-sends that state itself); a realtime one coasts."""
+        (it re-sends that state itself); a realtime one coasts. Silent while `wait_for_nodes`
+        holds every answer back: to a lockstep simulator a safe command *is* an answer, and
+        it once drove a whole trial before the recorder had subscribed (no step learned)."""
         timeout = self.node_params["state_timeout"]
         if self.newest_state is None or time.monotonic() - self.last_step_wall <= timeout:
+            return
+        if not self._peers_ready():
             return
         self.get_logger().warning(
             f"no complete input (state, lane geometry, reward) for {timeout:.2f} s: "
