@@ -207,6 +207,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--learners", nargs="+", default=["ibrl", "sac", "sac_fifo"])
     p.add_argument("--seeds", type=int, default=3)
+    p.add_argument("--first-seed", type=int, default=0, help="seeds first .. first + n - 1")
     p.add_argument("--sac-seeds", type=int, default=None, help="seeds of `sac` (--seeds)")
     p.add_argument("--fifo-seeds", type=int, default=None, help="seeds of `sac_fifo` (--sac-seeds)")
     p.add_argument("--speeds", nargs="+", type=float, default=[15.0, 25.0])
@@ -288,7 +289,8 @@ def main(argv=None) -> int:
     with Manager() as manager, ctx.Pool(max(1, args.workers)) as pool:
         queue = manager.Queue()
         seeds = {"ibrl": args.seeds, "sac": args.sac_seeds, "sac_fifo": args.fifo_seeds}
-        jobs = [(n, s, args, queue) for n in args.learners for s in range(seeds[n])]
+        first = args.first_seed
+        jobs = [(n, s, args, queue) for n in args.learners for s in range(first, first + seeds[n])]
         print(
             f"forgetting: {len(jobs)} runs, {args.phase_a} + {args.phase_b} steps each, "
             f"{args.workers} workers; hand-coded cost {args.track_a} {hc['a']:.4f}, "
