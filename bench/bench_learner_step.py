@@ -78,37 +78,19 @@ def memory_per_instance(learner: IBRLLearner) -> float:
 
 
 def headless_training(trials: int) -> str:
-    """Steps/s of training.train on the default task (oval, 25 m/s, seed 0), as the headless
-    figure of bench/bench_stack.py: one warm-up trial, then ``trials`` counted trials."""
-    repo = Path(__file__).resolve().parents[1]
-    sys.path.insert(0, str(repo / "src" / "highway_sim"))
-    from highway_sim.schedule import TrialSchedule
-    from highway_sim.simulator import SimConfig, Simulator
-    from ibrl_controller.controller import ControllerCore, load_controller_config
-    from ibrl_controller.training import train
+    """Steps/s of training.train on the default task (oval, 25 m/s, seed 0, 10 s trials):
+    bench/bench_stack.py's headless figure (one warm-up trial, then ``trials`` counted)."""
+    import argparse
 
-    config = load_controller_config(repo / "config" / "ibrl_controller.yaml", {"seed": 0})
-    core = ControllerCore(config)
-    sim = Simulator(SimConfig(track="oval", speed=25.0, max_trial_time=10.0, seed=0))
-    schedule = TrialSchedule.of(["oval"], [25.0])
-    train(sim, core, schedule, 1)  # warm-up
-    step, learner_cpu = core.step, [0.0]
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_stack import bench_headless
 
-    def timed_step(*a, **kw):
-        c0 = time.process_time()
-        out = step(*a, **kw)
-        learner_cpu[0] += time.process_time() - c0
-        return out
-
-    core.step = timed_step
-    c0, w0 = time.process_time(), time.perf_counter()
-    records = train(sim, core, schedule, trials, first_trial=1)
-    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    steps = sum(r.summary.steps for r in records)
+    task = argparse.Namespace(track="oval", speed=25.0, trial_time=10.0, seed=0, trials=trials)
+    h = bench_headless(task)
     return (
-        f"headless training, {trials} trials, {steps} steps, {core.learner.q.count} instances: "
-        f"{steps / wall:,.0f} steps/s wall, {steps / cpu:,.0f} steps per CPU-second, "
-        f"ControllerCore.step {1e3 * learner_cpu[0] / steps:.3f} ms CPU per step"
+        f"headless training, {trials} trials, {h['steps']} steps, {h['instances']} instances: "
+        f"{h['steps_per_s']:,.0f} steps/s wall, {h['steps_per_cpu_s']:,.0f} steps per "
+        f"CPU-second, ControllerCore.step {h['learner_cpu_ms']:.3f} ms CPU per step"
     )
 
 

@@ -201,12 +201,15 @@ def bench_headless(args) -> dict:
 
     core.step = timed_step
     # the same seed and trials as the lockstep run: the same trajectory, step for step
+    c0 = time.process_time()
     records = train(sim, core, schedule, args.trials, first_trial=1)
+    cpu = time.process_time() - c0
     steps = sum(r.summary.steps for r in records)
     wall = sum(r.wall_time for r in records)
     return {
         "steps": steps,
         "steps_per_s": steps / wall,
+        "steps_per_cpu_s": steps / cpu,
         "instances": core.learner.q.count,
         "learner_cpu_ms": 1e3 * learner_cpu[0] / steps,
     }

@@ -15,6 +15,7 @@ from highway_sim.traffic.idm import IDMParams, equilibrium_gap, idm_acceleration
 from highway_sim.traffic.lead_profile import profile_from_mapping
 from highway_sim.traffic.scenario import load_scenario, scenario_from_mapping, scenario_names
 from highway_sim.traffic.tracking import TrackingConfig, TrackingObservation, tracking_reward
+from highway_sim.tune import run_trial
 
 STANDARD = ("steady", "sinusoidal", "braking", "oval_traffic")
 
@@ -214,13 +215,8 @@ def test_pd_baseline_completes_the_standard_scenarios(name):
     sim = Simulator(SimConfig(scenario=name))
     ctrl = TrackingPDController(sim=sim)
     for seed in range(3):
-        obs = sim.reset(seed=seed)
-        while True:
-            res = sim.step(*ctrl.command(obs))
-            obs = res.observation
-            if res.terminal:
-                break
-        assert res.summary.termination_reason == "timeout", (seed, sim.tracking_stats)
+        summary = run_trial(sim, ctrl, seed=seed)
+        assert summary.termination_reason == "timeout", (seed, sim.tracking_stats)
         assert sim.tracking_stats.min_gap > 2.0
         assert sim.tracking_stats.rms_gap_error < 5.0
 
@@ -229,14 +225,7 @@ def test_idm_controller_brakes_in_time_but_accelerates_gently():
     """IDM as the controller never collides with the braking lead; with Treiber's a = 0.73
     m/s^2 it then falls behind the lead re-accelerating at 1.5 m/s^2 (docs/traffic.md)."""
     sim = Simulator(SimConfig(scenario="braking"))
-    ctrl = IDMController(sim=sim)
-    obs = sim.reset(seed=0)
-    while True:
-        res = sim.step(*ctrl.command(obs))
-        obs = res.observation
-        if res.terminal:
-            break
-    assert res.summary.termination_reason == "lost_lead"
+    assert run_trial(sim, IDMController(sim=sim), seed=0).termination_reason == "lost_lead"
     assert sim.tracking_stats.min_gap > 2.0 and not sim.tracking_stats.collided
 
 

@@ -159,15 +159,19 @@ def load_sim_config(path: str | Path, node: str = NODE_NAME) -> SimConfig:
         raise ValueError(f"{path}: {exc}") from exc
 
 
-def _dataclass_from_mapping(cls: type, data: Any, where: str) -> Any:
-    if data is None:
-        data = {}
+def check_fields(data: Any, known, where: str) -> Mapping:
+    """``data`` if it is a mapping whose keys are all in ``known``; else ValueError naming
+    ``where`` and the unknown fields (every YAML section: parameter and scenario files)."""
     if not isinstance(data, Mapping):
-        raise ValueError(f"{where}: expected a mapping of {cls.__name__} fields")
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
+        raise ValueError(f"{where}: expected a mapping with fields {sorted(known)}")
+    unknown = sorted(set(data) - set(known))
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
+    return data
+
+
+def _dataclass_from_mapping(cls: type, data: Any, where: str) -> Any:
+    data = check_fields({} if data is None else data, {f.name for f in fields(cls)}, where)
     values = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
               for k, v in data.items()}  # fmt: skip
     try:

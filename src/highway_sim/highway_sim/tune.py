@@ -41,7 +41,9 @@ class Evaluation:
 
 
 def run_trial(sim: Simulator, ctrl: HandcodedController, **reset_kwargs):
-    """One trial with the controller in the loop; returns its TrialSummary."""
+    """One trial with the controller (anything with ``command(obs) -> (steering,
+    acceleration)``: the hand-coded, classic and tracking baselines) in the loop; returns its
+    TrialSummary."""
     obs = sim.reset(**reset_kwargs)
     while True:
         res = sim.step(*ctrl.command(obs))

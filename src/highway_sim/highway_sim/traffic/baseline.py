@@ -120,21 +120,16 @@ def evaluate(gains: TrackingPDGains, scenarios: Sequence[str], seeds: Sequence[i
     """tune.Evaluation over every (scenario, seed): mean total reward, collisions and
     off-road trials counted as failures (each -100 more in the objective, as tune.py does)."""
     from highway_sim.simulator import SimConfig, Simulator
-    from highway_sim.tune import CRASH_PENALTY, Evaluation
+    from highway_sim.tune import CRASH_PENALTY, Evaluation, run_trial
 
     total, failures, n = 0.0, 0, 0
     for name in scenarios:
         sim = Simulator(SimConfig(scenario=name))
         ctrl = TrackingPDController(gains, sim)
         for seed in seeds:
-            obs = sim.reset(seed=seed)
-            while True:
-                res = sim.step(*ctrl.command(obs))
-                obs = res.observation
-                if res.terminal:
-                    break
-            total += res.summary.total_reward
-            failures += res.summary.termination_reason != "timeout"
+            summary = run_trial(sim, ctrl, seed=seed)
+            total += summary.total_reward
+            failures += summary.termination_reason != "timeout"
             n += 1
     mean = total / n
     return Evaluation(mean + CRASH_PENALTY * failures / n, mean, failures, n)

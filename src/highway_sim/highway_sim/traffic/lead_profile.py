@@ -15,6 +15,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+from highway_sim.config import check_fields
+
 PROFILE_KINDS = ("steady", "sinusoidal", "braking")
 _FIELDS = {
     "steady": {"kind", "speed"},
@@ -92,10 +94,7 @@ def profile_from_mapping(data, where: str = "lead.profile") -> LeadProfile:
     kind = data.get("kind", "steady")
     if kind not in PROFILE_KINDS:
         raise ValueError(f"{where}.kind: unknown {kind!r}; valid: {', '.join(PROFILE_KINDS)}")
-    unknown = sorted(set(data) - _FIELDS[kind])
-    if unknown:
-        raise ValueError(f"{where}: unknown field(s) {unknown} for kind {kind!r}; "
-                         f"known: {sorted(_FIELDS[kind])}")  # fmt: skip
+    check_fields(data, _FIELDS[kind], f"{where} (kind {kind!r})")
     speed = _num(data, "speed", where, positive=True)
     if kind == "steady":
         return LeadProfile(kind, speed)
@@ -111,11 +110,7 @@ def profile_from_mapping(data, where: str = "lead.profile") -> LeadProfile:
     events = []
     for i, ev in enumerate(raw):
         w = f"{where}.events[{i}]"
-        if not isinstance(ev, Mapping):
-            raise ValueError(f"{w}: expected a mapping with fields {sorted(_EVENT_FIELDS)}")
-        unknown = sorted(set(ev) - _EVENT_FIELDS)
-        if unknown:
-            raise ValueError(f"{w}: unknown field(s) {unknown}; known: {sorted(_EVENT_FIELDS)}")
+        check_fields(ev, _EVENT_FIELDS, w)
         e = BrakingEvent(
             _num(ev, "time", w, nonneg=True),
             _num(ev, "deceleration", w, positive=True),

@@ -32,6 +32,7 @@ from typing import Any
 
 import yaml
 
+from highway_sim.config import check_fields
 from highway_sim.traffic.idm import IDMParams
 from highway_sim.traffic.lead_profile import LeadProfile, _num, profile_from_mapping
 from highway_sim.traffic.tracking import TrackingConfig
@@ -85,12 +86,7 @@ def _int(data: Mapping, key: str, where: str, default: int, low: int) -> int:
 def _dataclass_overrides(cls, data, where: str):
     if data is None:
         return cls()
-    if not isinstance(data, Mapping):
-        raise ValueError(f"{where}: expected a mapping of {cls.__name__} fields")
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ValueError(f"{where}: unknown field(s) {unknown}; known: {sorted(known)}")
+    check_fields(data, {f.name for f in fields(cls)}, where)
     for k, _v in data.items():
         _num(data, k, where)  # finite numbers only
     try:
@@ -101,11 +97,7 @@ def _dataclass_overrides(cls, data, where: str):
 
 def scenario_from_mapping(data: Any, name: str = "scenario") -> Scenario:
     """Build and validate a Scenario; ValueError naming the first problem."""
-    if not isinstance(data, Mapping):
-        raise ValueError(f"scenario {name!r}: expected a mapping of fields {sorted(_TOP)}")
-    unknown = sorted(set(data) - _TOP)
-    if unknown:
-        raise ValueError(f"scenario {name!r}: unknown field(s) {unknown}; known: {sorted(_TOP)}")
+    check_fields(data, _TOP, f"scenario {name!r}")
     where = f"scenario {data.get('name', name)!r}"
     track = data.get("track", "straight")
     if not isinstance(track, str) or not track:
@@ -124,11 +116,9 @@ def scenario_from_mapping(data: Any, name: str = "scenario") -> Scenario:
     width = _num(body, "width", f"{where}.vehicle", 1.8, positive=True)
 
     lead = data.get("lead")
-    if not isinstance(lead, Mapping):
+    if lead is None:
         raise ValueError(f"{where}.lead: missing (a tracking scenario needs a lead vehicle)")
-    unknown = sorted(set(lead) - {"gap", "profile"})
-    if unknown:
-        raise ValueError(f"{where}.lead: unknown field(s) {unknown}; known: ['gap', 'profile']")
+    check_fields(lead, {"gap", "profile"}, f"{where}.lead")
     gap = _num(lead, "gap", f"{where}.lead")
     if gap <= -length:
         raise ValueError(f"{where}.lead: the lead vehicle is behind the controlled vehicle "
@@ -145,11 +135,7 @@ def scenario_from_mapping(data: Any, name: str = "scenario") -> Scenario:
     vehicles = []
     for i, v in enumerate(raw):
         w = f"{where}.traffic[{i}]"
-        if not isinstance(v, Mapping):
-            raise ValueError(f"{w}: expected a mapping with fields {sorted(_VEHICLE)}")
-        unknown = sorted(set(v) - _VEHICLE)
-        if unknown:
-            raise ValueError(f"{w}: unknown field(s) {unknown}; known: {sorted(_VEHICLE)}")
+        check_fields(v, _VEHICLE, w)
         lane = _int(v, "lane", w, -1, 0) if "lane" in v else None
         if lane is None:
             raise ValueError(f"{w}: missing field 'lane'")
