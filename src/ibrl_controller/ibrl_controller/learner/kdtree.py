@@ -1,7 +1,7 @@
 """A kd-tree (Moore 1991; Section 1.4) compiled with numba, built incrementally.
 
 The tree splits a node at the median of a small strided sample along the sample's widest
-dimension, down to ``leafsize`` points per leaf. Building is a resumable state machine whose
+dimension (among the first ``split_dims``), down to ``leafsize`` points per leaf. Building is a resumable state machine whose
 unit of work is one point scanned by a partition pass: ``TreeBuild.run(units)`` does exactly
 that many units, so a rebuild can be spread over many control steps with a bounded cost per
 step (neighbours.py), and the tree after W units is the same however the units were sliced
