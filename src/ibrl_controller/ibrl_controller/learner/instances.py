@@ -137,15 +137,22 @@ class InstanceMemory:
 
     def remove(self, slots: np.ndarray) -> None:
         slots = np.asarray(slots, dtype=np.int64)
-        repeated = len(slots) == 2 and slots[0] == slots[1]  # the merge's pair, without a sort
-        if len(slots) > 2:
-            repeated = len(np.unique(slots)) != len(slots)
-        if repeated or not np.all(self.alive[slots]):
+        if len(slots) <= 2:  # the merge's pair: scalar indexing, no sort
+            ids = slots.tolist()
+            if len(set(ids)) != len(ids) or not all(self.alive[s] for s in ids):
+                raise ValueError("remove: slot is not an alive instance (or repeated)")
+            for s in ids:
+                self.alive[s] = self.dirty[s] = False
+                self.score_version[s] += 1
+            self.free.extend(ids)
+            self.count -= len(ids)
+            return
+        if len(np.unique(slots)) != len(slots) or not np.all(self.alive[slots]):
             raise ValueError("remove: slot is not an alive instance (or repeated)")
         self.alive[slots] = False
         self.dirty[slots] = False
         self.score_version[slots] += 1
-        self.free.extend(int(s) for s in slots)
+        self.free.extend(slots.tolist())
         self.count -= len(slots)
 
     def nbytes_per_instance(self) -> float:

@@ -119,6 +119,17 @@ class KDTree:
         return _knn(self.points, self.slots, self.nodes, self.split, self.max_depth, q, nd, k,
                     r2, pend_slots, pend_pts)  # fmt: skip
 
+    def ball(self, q, cap, r2, pend_slots, pend_pts, nd=None) -> tuple[np.ndarray, int]:
+        """The live points within squared radius r2 of q, pending points included, in scan
+        order (pending first, then the tree depth-first): (slots, n). Stops at ``cap``
+        points: n == cap + 1 then means "more than cap" (the caller asks knn for the cap
+        nearest). Cheaper than knn with a large k: no heap, no sort."""
+        nd = len(q) if nd is None else nd
+        out = np.empty(cap + 1, np.int64)
+        n = _ball(self.points, self.slots, self.nodes, self.split, self.max_depth, q, nd, r2,
+                  pend_slots, pend_pts, out)  # fmt: skip
+        return out[: min(n, cap)], n
+
 
 def _empty() -> KDTree:
     i0 = np.zeros(0, np.int64)
@@ -144,6 +155,7 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target, split_dims
     """Advance the build until ctr[6] (work) reaches target or the tree is complete; nodes
     split along the widest of the first split_dims axes."""
     d = pts.shape[1]
+    vals = np.empty(_SAMPLE)  # the sampled values along the split dimension (scratch)
     while ctr[6] < target:
         node = ctr[3]
         if node < 0:  # take the next node off the queue and choose its split
@@ -167,30 +179,36 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target, split_dims
                     best_dim, best_spread = j, hi - lo
             if not best_spread > 0.0:  # the sample is one point repeated: keep a big leaf
                 continue
-            vals = np.empty(ns)
+            low = np.inf
             for t in range(ns):
                 vals[t] = pts[s + t * stride, best_dim]
-            vals.sort()
-            v = vals[ns // 2]
-            if v == vals[0]:  # at least one sampled point must go left (value < split)
-                t = ns // 2
-                while vals[t] == vals[0]:
-                    t += 1
-                v = vals[t]
+                low = min(low, vals[t])
+            v = select(vals, ns, ns // 2)  # the sample's median
+            if v == low:  # at least one sampled point must go left (value < split): the
+                v = np.inf  # smallest sampled value above the minimum
+                for t in range(ns):
+                    if low < vals[t] < v:
+                        v = vals[t]
             nodes[node, 2], split[node] = best_dim, v
             ctr[3], ctr[4], ctr[5] = node, s, s
-        # one partition pass over [start, end): points with x[dim] < split to the front
+        # one partition pass over [start, end): points with x[dim] < split to the front.
+        # Branch-free (Lomuto): row i always swaps with row ``store``, which advances only
+        # if row i goes left; rows in [store, i) are all right-side, so a swap of two of them
+        # changes nothing that matters (~2x faster than a branch taken half the time)
         e = nodes[node, 1]
         j, v = nodes[node, 2], split[node]
         store = ctr[5]
         stop = min(e, ctr[4] + (target - ctr[6]))
         for i in range(ctr[4], stop):
-            if pts[i, j] < v:
-                if i != store:
-                    for c in range(d):
-                        pts[i, c], pts[store, c] = pts[store, c], pts[i, c]
-                    perm[i], perm[store] = perm[store], perm[i]
-                store += 1
+            left = pts[i, j] < v
+            for c in range(d):
+                t = pts[i, c]
+                pts[i, c] = pts[store, c]
+                pts[store, c] = t
+            p = perm[i]
+            perm[i] = perm[store]
+            perm[store] = p
+            store += left
         ctr[6] += stop - ctr[4]
         ctr[4], ctr[5] = stop, store
         if stop == e:  # node split: queue both children (non-empty by the choice of split)
@@ -209,13 +227,38 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target, split_dims
     return ctr[3] < 0 and ctr[1] == ctr[2]
 
 
-@njit
+@njit(inline=True)
+def select(a, n, kth):
+    """The kth smallest (0-based) of a[:n], by in-place quickselect (reorders a[:n])."""
+    lo, hi = 0, n - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if kth <= j:
+            hi = j
+        elif kth >= i:
+            lo = i
+        else:
+            return a[kth]
+    return a[kth]
+
+
+@njit(inline=True)
 def sqdist(a, b):
     """|a - b|^2, summed in coordinate order (every exact distance in the learner)."""
     return sqdist_n(a, b, a.shape[0])
 
 
-@njit
+@njit(inline=True)
 def sqdist_n(a, b, nd):
     """sqdist over the first nd coordinates (a partial sum of sqdist: never larger)."""
     acc = 0.0
@@ -225,7 +268,7 @@ def sqdist_n(a, b, nd):
     return acc
 
 
-@njit
+@njit(inline=True)
 def heap_push(hd, hs, cnt, k, d, s):
     """Bounded max-heap of the k smallest d (hd[0] the largest kept); returns the count."""
     if cnt < k:
@@ -306,6 +349,58 @@ def _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pen
         stack[sp + 1], lbs[sp + 1] = near, lb  # offs[sp + 1] = the parent's offsets
         sp += 2
     return cnt
+
+
+@njit
+def _ball(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, out):
+    """KDTree.ball: the same traversal as _knn_into with the bound fixed at r2."""
+    cap = len(out)
+    n = 0
+    for t in range(len(pend_slots)):
+        if sqdist_n(q, pend_pts[t], nd) <= r2:
+            out[n] = pend_slots[t]
+            n += 1
+            if n == cap:
+                return n
+    if len(pts) == 0:
+        return n
+    d = q.shape[0]
+    stack = np.empty(max_depth + 2, np.int64)
+    lbs = np.empty(max_depth + 2)
+    offs = np.zeros((max_depth + 2, d))
+    stack[0], lbs[0] = 0, 0.0
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        node, lb = stack[sp], lbs[sp]
+        if lb > r2 * (1.0 + 1e-9):  # slack, as in _knn_into
+            continue
+        j = nodes[node, 2]
+        if j < 0:
+            for p in range(nodes[node, 0], nodes[node, 1]):
+                if slots[p] >= 0 and sqdist_n(q, pts[p], nd) <= r2:
+                    out[n] = slots[p]
+                    n += 1
+                    if n == cap:
+                        return n
+            continue
+        lo = nodes[node, 3]
+        if j >= nd:
+            offs[sp + 1] = offs[sp]
+            stack[sp], lbs[sp] = lo + 1, lb
+            stack[sp + 1], lbs[sp + 1] = lo, lb
+            sp += 2
+            continue
+        off = q[j] - split[node]
+        near, far = (lo, lo + 1) if off < 0.0 else (lo + 1, lo)
+        old = offs[sp, j]
+        far_lb = lb - old * old + off * off
+        offs[sp + 1] = offs[sp]
+        stack[sp], lbs[sp] = far, far_lb
+        offs[sp, j] = off
+        stack[sp + 1], lbs[sp + 1] = near, lb
+        sp += 2
+    return n
 
 
 @njit

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._jit import njit
 from .config import LearnerConfig
 
 
@@ -139,13 +140,7 @@ class Metric:
         if self.mode != "diagonal":
             self.td_step(alpha, error, -gram)
             return
-        step = (self.lr * alpha * error) * -np.diagonal(gram)  # diagonal of the full step
-        norm = np.sqrt(step @ step)
-        pend = np.diagonal(self.pending)
-        cap = self.max_step * np.sqrt(pend @ pend)  # pending stays diagonal in this mode
-        if norm > cap:
-            step *= cap / norm
-        self.pending[np.diag_indices(self.dim)] += step
+        _diagonal_step(self.pending, gram, self.lr * alpha * error, self.max_step)
         self.steps_since_commit += 1
 
     def maybe_commit(self, force: bool = False) -> bool:
@@ -189,3 +184,20 @@ class Metric:
         self.sigma, self.L = np.array(s["sigma"], float), np.array(s["L"], float)
         self.pending = np.array(s["pending"], float)
         self.steps_since_commit = int(s["steps_since_commit"])
+
+
+@njit
+def _diagonal_step(pending, gram, scale, max_step):
+    """td_step_gram's diagonal mode in place: step = scale * -diag(gram) (the diagonal of the
+    full step), bounded to max_step * ||pending|| (pending stays diagonal in this mode)."""
+    d = pending.shape[0]
+    norm2 = 0.0
+    cap2 = 0.0
+    for i in range(d):
+        norm2 += (scale * gram[i, i]) ** 2
+        cap2 += pending[i, i] ** 2
+    shrink = 1.0
+    if norm2 > cap2 * max_step * max_step:
+        shrink = max_step * np.sqrt(cap2) / np.sqrt(norm2)
+    for i in range(d):
+        pending[i, i] += (scale * -gram[i, i]) * shrink

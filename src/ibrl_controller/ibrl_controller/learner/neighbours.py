@@ -150,6 +150,11 @@ class BruteIndex:
         self.rebuild()
 
 
+def _grown(a: np.ndarray, n: int) -> np.ndarray:
+    """a slot map extended to n entries with -1 (the memory grew)."""
+    return np.concatenate([a, np.full(n - len(a), -1, np.int64)])
+
+
 class NeighbourIndex:
     """kd-tree snapshot + brute-force pending list + tombstones; exact k-NN within a radius.
 
@@ -221,10 +226,10 @@ class NeighbourIndex:
     # ------------------------------------------------------------------ maintenance
     def _ensure(self) -> None:
         cap = self.memory.capacity
-        for name in ("slot_tree_pos", "slot_tree_pos_y"):
-            arr = getattr(self, name)
-            if len(arr) < cap:
-                setattr(self, name, np.concatenate([arr, np.full(cap - len(arr), -1, np.int64)]))
+        if len(self.slot_tree_pos) < cap:
+            self.slot_tree_pos = _grown(self.slot_tree_pos, cap)
+        if len(self.slot_tree_pos_y) < cap:
+            self.slot_tree_pos_y = _grown(self.slot_tree_pos_y, cap)
 
     def add(self, slots: np.ndarray) -> None:
         self._ensure()
@@ -269,17 +274,24 @@ class NeighbourIndex:
         """Put a completed build in place: O(changes since its snapshot), not O(n)."""
         tree, tree_y = b.trees
         self.tree_ids = b.ids
+        had_y = self.tree_y is not None
         self.tree, self.tree_y = (tree, tree_y) if len(b.ids) else (None, None)
         cap = self.memory.capacity
-        pos = [np.concatenate([p, np.full(cap - len(p), -1, np.int64)]) for p in b.pos]
+        pos = [p if len(p) == cap else _grown(p, cap) for p in b.pos]
         self.slot_tree_pos = pos[0]
-        self.slot_tree_pos_y = pos[1] if len(pos) > 1 else np.full(cap, -1, np.int64)
-        # snapshot rows removed since the snapshot (slot dead, or reused): tombstones
-        for s in b.removed:
-            for t, p in ((tree, self.slot_tree_pos), (tree_y, self.slot_tree_pos_y)):
-                if t is not None and p[s] >= 0:
-                    t.slots[p[s]] = -1
-                    p[s] = -1
+        if len(pos) > 1:
+            self.slot_tree_pos_y = pos[1]
+        elif had_y or len(self.slot_tree_pos_y) != cap:  # else it is still all -1
+            self.slot_tree_pos_y = np.full(cap, -1, np.int64)
+        # snapshot rows removed since the snapshot (slot dead, or reused): tombstones (each
+        # removed once: a reused slot's new instance is born after the cut, never noted)
+        rem = np.array(b.removed, np.int64)
+        for t, p in ((tree, self.slot_tree_pos), (tree_y, self.slot_tree_pos_y)):
+            if t is not None and len(rem):
+                at = p[rem]
+                hit = at >= 0
+                t.slots[at[hit]] = -1
+                p[rem[hit]] = -1
         self.n_dead = len(b.removed)
         # pending keeps the instances born after the snapshot
         self._pend.keep(self.memory.birth[self._pend.slots[: self._pend.n]] >= b.cut)
@@ -325,8 +337,8 @@ class NeighbourIndex:
 
     def candidates(self, zs: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, bool]:
         """Alive instances within ``radius`` of y = zs @ projection in the projected
-        coordinates (the ``cap`` nearest if more, then complete is False), nearest first;
-        returns (slots, complete)."""
+        coordinates, in scan order (the ``cap`` nearest, nearest first, if more: then
+        complete is False); returns (slots, complete)."""
         if self.projection is None:
             raise RuntimeError("candidates need set_projection() and a rebuild")
         slots, _, py = self._pending()
@@ -336,10 +348,11 @@ class NeighbourIndex:
         else:
             t, q, nd = self.tree_y, np.ascontiguousarray(zs @ self.projection), None
         t = t if t is not None else EMPTY
-        ids, _, n = t.knn(q, cap + 1, radius * radius, slots, py, nd)
-        if n > cap:
-            return ids[:cap], False
-        return ids[:n], True
+        ids, n = t.ball(q, cap, radius * radius, slots, py, nd)
+        if n <= cap:
+            return ids, True
+        ids, _, _ = t.knn(q, cap, radius * radius, slots, py, nd)  # the cap nearest
+        return ids, False
 
     # ------------------------------------------------------------------ checkpoint
     def state_dict(self) -> dict:

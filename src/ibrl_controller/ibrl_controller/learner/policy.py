@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._jit import njit
+from .kdtree import select
 from .neighbours import finish_one
 
 if TYPE_CHECKING:
@@ -180,6 +181,7 @@ class BeamSearch:
 
 
 _FRACTIONS = 0.5 ** np.arange(6)  # line-search step fractions 1, 1/2, ..., 1/32
+SCREEN_BLOCK = 4  # screened actions per candidate pruning (one action dimension)
 
 
 class _BeamEvaluator:
@@ -244,63 +246,47 @@ class _BeamEvaluator:
 # results equal the reference up to floating-point summation order.
 
 
-@njit
-def kth_smallest(a, n, kth):
-    """The kth smallest (0-based) of a[:n], by in-place quickselect (reorders a[:n])."""
-    lo, hi = 0, n - 1
-    while lo < hi:
-        pivot = a[(lo + hi) // 2]
-        i, j = lo, hi
-        while i <= j:
-            while a[i] < pivot:
-                i += 1
-            while a[j] > pivot:
-                j -= 1
-            if i <= j:
-                a[i], a[j] = a[j], a[i]
-                i += 1
-                j -= 1
-        if kth <= j:
-            hi = j
-        elif kth >= i:
-            lo = i
-        else:
-            return a[kth]
-    return a[kth]
+@njit(inline=True)
+def _d2(ua, c, rel_a, b2, quad):
+    """d2_c(a) = 2 a.B_c + A_c + a^T M a, in the reference's order of operations."""
+    d = ua[0] * b2[0, c]
+    for i in range(1, ua.shape[0]):
+        d += ua[i] * b2[i, c]
+    return d + rel_a[c] + quad
 
 
-@njit
-def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, grad, work):
-    """Q(s, a) at one unit action ``ua`` over the candidates cidx[:n_sub] (ascending; the
-    others are known to lie beyond tau_k); writes dQ/da into ``grad``. rel_a = A_c,
-    b2 = 2 B_c (da, C), m = M (see _BeamEvaluator): d2_c = A_c + 2 a.B_c + a^T M a,
-    w_c = exp(-d2_c) over the k nearest within tau_k (kernel.py),
-    dQ/da = -2 [sum_c w_c Q_c B_c - Q sum_c w_c B_c + (sum_c w_c Q_c - Q sum_c w_c) M a] / W.
-    ``work``: (3, da) scratch (no allocation per evaluation)."""
-    da = b2.shape[0]
-    uam, sb, sqb = work[0], work[1], work[2]
-    uam[:] = 0.0
-    sb[:] = 0.0
-    sqb[:] = 0.0
-    for i in range(da):
-        for j in range(da):
-            uam[j] += ua[i] * m[i, j]
+@njit(inline=True)
+def _quad(ua, m, uam):
+    """a^T M a; writes uam = a^T M."""
+    da = ua.shape[0]
+    for j in range(da):
+        acc = 0.0
+        for i in range(da):
+            acc += ua[i] * m[i, j]
+        uam[j] = acc
     quad = 0.0
     for i in range(da):
         quad += uam[i] * ua[i]
-    n_in = 0
-    for t in range(n_sub):
-        c = cidx[t]
-        d = _d2(ua, c, rel_a, b2, quad)
-        if d <= tau2:
-            sel[n_in], win[n_in] = d, c
-            n_in += 1
-    cut = tau2
+    return quad
+
+
+@njit(inline=True)
+def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
+    """Q(s, a) at one unit action from its candidates within tau_k: sel[:n_in] their d2_c(a),
+    win[:n_in] their indices (ascending); writes dQ/da into ``grad``. w_c = exp(-d2_c) over
+    the k nearest (kernel.py), B_c = b2[:, c] / 2, uam = a^T M (see _BeamEvaluator):
+    dQ/da = -2 [sum_c w_c Q_c B_c - Q sum_c w_c B_c + (sum_c w_c Q_c - Q sum_c w_c) M a] / W.
+    ``sums``: (2, da) scratch (no allocation per evaluation)."""
+    da = b2.shape[0]
+    cut = np.inf
     if n_in > k:  # the k nearest only (ties at the k-th included, as np.partition)
         tmp[:n_in] = sel[:n_in]
-        cut = kth_smallest(tmp, n_in, k - 1)
+        cut = select(tmp, n_in, k - 1)
     s0 = 0.0
     s1 = 0.0
+    for i in range(da):
+        sums[0, i] = 0.0
+        sums[1, i] = 0.0
     for t in range(n_in):
         d = sel[t]
         if d <= cut:
@@ -310,8 +296,8 @@ def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp,
             s1 += w * vals[c]
             for i in range(da):
                 bc = 0.5 * b2[i, c]
-                sb[i] += w * bc
-                sqb[i] += w * (vals[c] * bc)
+                sums[0, i] += w * bc
+                sums[1, i] += w * (vals[c] * bc)
     total = s0 + w0
     if total <= 0.0:  # no neighbour (and no prior weight): Q0, flat
         for i in range(da):
@@ -319,17 +305,8 @@ def _beam_q(ua, cidx, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp,
         return q0
     q = (s1 + w0 * q0) / total
     for i in range(da):
-        grad[i] = (sqb[i] - q * sb[i] + (s1 - q * s0) * uam[i]) * (-2.0 / total)
+        grad[i] = (sums[1, i] - q * sums[0, i] + (s1 - q * s0) * uam[i]) * (-2.0 / total)
     return q
-
-
-@njit
-def _d2(ua, c, rel_a, b2, quad):
-    """d2_c(a) = 2 a.B_c + A_c + a^T M a, in the reference's order of operations."""
-    d = ua[0] * b2[0, c]
-    for i in range(1, ua.shape[0]):
-        d += ua[i] * b2[i, c]
-    return d + rel_a[c] + quad
 
 
 @njit
@@ -339,7 +316,12 @@ def _argsup_kernel(
 ):  # fmt: skip
     """Beam-search argsup over one state's candidate matrix (BeamSearch.argsup_reference):
     screen pref + grid, refine the n_beams best by normalised-gradient line searches
-    (step fractions), ties to the beam nearest pref. rel = zs - z_c (C, d). Unit action."""
+    (step fractions), ties to the beam nearest pref. rel = zs - z_c (C, d). Unit action.
+
+    Each batch of actions (the screened ones; one line search's trials) is evaluated in one
+    pass over the candidates that can reach it: the d2 of every (action, candidate) pair
+    within tau_k goes to the action's row of (sel, win), in ascending candidate order, then
+    _beam_q finishes each row (the k nearest, the weights, Q and dQ/da)."""
     nc, dz = rel.shape
     da = la.shape[1]
     rel_a = np.empty(nc)
@@ -355,23 +337,27 @@ def _argsup_kernel(
                 acc += rel[c, j] * la[j, i]
             b2[i, c] = 2.0 * acc
     m = la.T @ la
-    sel = np.empty(nc)
+    ng = grid.shape[0] + 1
+    nf = len(fractions)
+    rows = max(ng, nf)
+    sel = np.empty((rows, nc))  # per action of a batch: d2 of its candidates within tau_k
+    win = np.empty((rows, nc), np.int64)  # ... and their indices
+    n_in = np.zeros(rows, np.int64)
+    quads = np.empty(rows)
+    uams = np.empty((rows, da))
     tmp = np.empty(nc)
-    win = np.empty(nc, np.int64)
-    every = np.arange(nc)
+    dmin = np.empty(nc)
     sub = np.empty(nc, np.int64)
+    sums = np.empty((2, da))
     # |z(a) - z_c| changes by at most |la|_F |a - a'|: bounds which candidates a line search
     # of length h from a can bring within tau_k (the others are skipped, exactly)
     lnorm = np.sqrt(np.trace(m))
     tau = np.sqrt(tau2)
-    g_row = np.empty(da)
-    work = np.empty((3, da))
-    ng = grid.shape[0] + 1
     pts = np.empty((ng, da))
     qg = np.empty(ng)
     gg = np.empty((ng, da))
     # one action dimension: candidate c is within tau_k only for a in [lo_c, hi_c] (the roots
-    # of the quadratic d2_c(a) = tau_k^2, widened: a superset; the exact test is in _beam_q)
+    # of the quadratic d2_c(a) = tau_k^2, widened: a superset; the exact test is d2 <= tau2)
     lo = np.full(nc, -np.inf)
     hi = np.full(nc, np.inf)
     if da == 1 and m[0, 0] > 0.0:
@@ -384,25 +370,45 @@ def _argsup_kernel(
                 root = np.sqrt(disc)
                 lo[c] = (-b2[0, c] - root) / (2.0 * m[0, 0]) - 1e-9 * (1.0 + abs(b2[0, c]))
                 hi[c] = (-b2[0, c] + root) / (2.0 * m[0, 0]) + 1e-9 * (1.0 + abs(b2[0, c]))
-    lists = np.empty((ng, nc), np.int64)  # per screened action: candidates (ascending)
-    counts = np.zeros(ng, np.int64)
     for r in range(ng):
         pts[r] = pref if r == 0 else grid[r - 1]
-    if da == 1:  # the grid is ascending (linspace): each candidate's rows by bisection
-        gv = grid[:, 0]
+        quads[r] = _quad(pts[r], m, uams[r])
+    # screening, one action dimension: the rows in blocks of SCREEN_BLOCK adjacent grid
+    # actions (the grid is ascending), each block over the candidates that can be among the
+    # k nearest somewhere in [its first action, the next block's first] (_prune_k); the
+    # preferred action is a block alone. The blocks' lists cover [-1, 1]: a line search
+    # whose interval lies in one block starts from that block's list
+    n_blk = (ng - 1 + SCREEN_BLOCK - 1) // SCREEN_BLOCK
+    blk_ids = np.empty((n_blk, nc), np.int64)
+    blk_n = np.zeros(n_blk, np.int64)
+    blk_lo = np.empty(n_blk)
+    blk_hi = np.empty(n_blk)
+    if da == 1:
+        r0 = 0
+        while r0 < ng:
+            r1 = 0 if r0 == 0 else min(r0 + SCREEN_BLOCK, ng) - 1  # rows r0..r1
+            a_lo, a_hi = pts[r0, 0], pts[min(r1 + 1, ng - 1) if r0 > 0 else 0, 0]
+            n_sub = 0
+            for c in range(nc):
+                if lo[c] <= a_hi and hi[c] >= a_lo:
+                    sub[n_sub] = c
+                    n_sub += 1
+            if n_sub > k and m[0, 0] > 0.0:
+                n_sub = _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m[0, 0], k, tau2, tmp, dmin)
+            for t in range(n_sub):
+                for r in range(r0, r1 + 1):
+                    _keep(r, sub[t], pts, rel_a, b2, quads, tau2, sel, win, n_in)
+            if r0 > 0:
+                j = (r0 - 1) // SCREEN_BLOCK
+                blk_lo[j], blk_hi[j], blk_n[j] = a_lo, a_hi, n_sub
+                blk_ids[j, :n_sub] = sub[:n_sub]
+            r0 = r1 + 1
+    else:
         for c in range(nc):
-            if lo[c] <= pref[0] <= hi[c]:
-                lists[0, counts[0]] = c
-                counts[0] += 1
-            for r in range(np.searchsorted(gv, lo[c]), np.searchsorted(gv, hi[c], "right")):
-                lists[r + 1, counts[r + 1]] = c
-                counts[r + 1] += 1
+            for r in range(ng):
+                _keep(r, c, pts, rel_a, b2, quads, tau2, sel, win, n_in)
     for r in range(ng):
-        cidx, n_c = (lists[r], counts[r]) if da == 1 else (every, nc)
-        qg[r] = _beam_q(
-            pts[r], cidx, n_c, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row, work
-        )
-        gg[r] = g_row
+        qg[r] = _beam_q(n_in[r], sel[r], win[r], b2, vals, k, w0, q0, tmp, uams[r], gg[r], sums)
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
     nb = len(order) + 1
     ua = np.empty((nb, da))
@@ -412,10 +418,8 @@ def _argsup_kernel(
     for b in range(1, nb):
         ua[b], qv[b], g[b] = pts[1 + order[b - 1]], qg[1 + order[b - 1]], gg[1 + order[b - 1]]
     h = np.full(nb, 2.0 * h0)
-    nf = len(fractions)
-    trial = np.empty(da)
-    best_u = np.empty(da)
-    best_g = np.empty(da)
+    trials = np.empty((nf, da))
+    gt = np.empty((nf, da))
     for _ in range(beam_iters):
         any_active = False
         for b in range(nb):
@@ -431,13 +435,22 @@ def _argsup_kernel(
                 # the candidates whose interval meets it
                 a_lo, a_hi = ua[b, 0], ua[b, 0]
                 if g[b, 0] > 0.0:
-                    a_hi += h[b]
+                    a_hi = min(a_hi + h[b], 1.0)  # the trials are clipped to the box
                 else:
-                    a_lo -= h[b]
-                for c in range(nc):
-                    if lo[c] <= a_hi and hi[c] >= a_lo:
-                        sub[n_sub] = c
-                        n_sub += 1
+                    a_lo = max(a_lo - h[b], -1.0)
+                j = 0
+                while j < n_blk and not (blk_lo[j] <= a_lo and a_hi <= blk_hi[j]):
+                    j += 1
+                if j < n_blk:  # within a screening block: its list (a superset)
+                    n_sub = blk_n[j]
+                    sub[:n_sub] = blk_ids[j, :n_sub]
+                else:
+                    for c in range(nc):
+                        if lo[c] <= a_hi and hi[c] >= a_lo:
+                            sub[n_sub] = c
+                            n_sub += 1
+                if n_sub > k and m[0, 0] > 0.0:
+                    n_sub = _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m[0, 0], k, tau2, tmp, dmin)
             else:
                 quad = 0.0
                 for i in range(da):
@@ -448,22 +461,33 @@ def _argsup_kernel(
                     if _d2(ua[b], c, rel_a, b2, quad) <= reach:
                         sub[n_sub] = c
                         n_sub += 1
-            best_q = -np.inf
-            best_f = 0
+            # the line search's trials h * fractions along the gradient, in one pass
             for f in range(nf):
                 step = (h[b] / gn) * fractions[f]
                 for i in range(da):
-                    trial[i] = min(max(ua[b, i] + step * g[b, i], -1.0), 1.0)
+                    trials[f, i] = min(max(ua[b, i] + step * g[b, i], -1.0), 1.0)
+                quads[f] = _quad(trials[f], m, uams[f])
+                n_in[f] = 0
+            for t in range(n_sub):
+                c = sub[t]
+                for f in range(nf):
+                    d = trials[f, 0] * b2[0, c]
+                    for i in range(1, da):
+                        d += trials[f, i] * b2[i, c]
+                    d = d + rel_a[c] + quads[f]
+                    if d <= tau2:
+                        sel[f, n_in[f]], win[f, n_in[f]] = d, c
+                        n_in[f] += 1
+            best_q = -np.inf
+            best_f = 0
+            for f in range(nf):
                 qt = _beam_q(
-                    trial, sub, n_sub, rel_a, b2, m, vals, tau2, k, w0, q0, sel, win, tmp, g_row,
-                    work,
+                    n_in[f], sel[f], win[f], b2, vals, k, w0, q0, tmp, uams[f], gt[f], sums
                 )
                 if qt > best_q or f == 0:  # first maximum, as argmax
                     best_q, best_f = qt, f
-                    best_u[:] = trial
-                    best_g[:] = g_row
             if best_q > qv[b] + tie_tol:  # flat: stay (ties, mode 1)
-                ua[b], qv[b], g[b] = best_u, best_q, best_g
+                ua[b], qv[b], g[b] = trials[best_f], best_q, gt[best_f]
                 h[b] = (2.0 * fractions[best_f]) * h[b]
             else:
                 h[b] = h[b] / 64.0
@@ -479,3 +503,41 @@ def _argsup_kernel(
             if d < best_d:
                 pick, best_d = b, d
     return ua[pick].copy()
+
+
+@njit
+def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m00, k, tau2, tmp, dmin):
+    """Drop from sub[:n_sub] the candidates that cannot be among the k nearest (or within
+    tau_k) at any action in [a_lo, a_hi] (one action dimension); returns the new count, the
+    order kept. d2_c(a) = A_c + 2 B_c a + M a^2 is convex in a, so over the interval it is at
+    most its larger endpoint value and at least its value at the clipped vertex. With U the
+    k-th smallest of those maxima, every action of the interval has k candidates at d2 <= U,
+    so a candidate whose minimum exceeds min(U, tau_k^2) is never used: the line search gives
+    exactly the same result on the rest (slack 1e-9: rounding never drops a used one)."""
+    wid = 1e-9 * (1.0 + abs(a_lo) + abs(a_hi))
+    a_lo, a_hi = a_lo - wid, a_hi + wid
+    for t in range(n_sub):
+        c = sub[t]
+        f_lo = a_lo * b2[0, c] + rel_a[c] + m00 * a_lo * a_lo
+        f_hi = a_hi * b2[0, c] + rel_a[c] + m00 * a_hi * a_hi
+        v = min(max(-b2[0, c] / (2.0 * m00), a_lo), a_hi)
+        tmp[t] = max(f_lo, f_hi)
+        dmin[t] = v * b2[0, c] + rel_a[c] + m00 * v * v
+    u = select(tmp, n_sub, k - 1)
+    bound = min(u, tau2)
+    bound += 1e-9 * (1.0 + abs(bound))
+    n = 0
+    for t in range(n_sub):
+        if dmin[t] <= bound:
+            sub[n] = sub[t]
+            n += 1
+    return n
+
+
+@njit(inline=True)
+def _keep(r, c, pts, rel_a, b2, quads, tau2, sel, win, n_in):
+    """Append candidate c to action r's row if d2_c(pts[r]) <= tau2."""
+    d = _d2(pts[r], c, rel_a, b2, quads[r])
+    if d <= tau2:
+        sel[r, n_in[r]], win[r, n_in[r]] = d, c
+        n_in[r] += 1
