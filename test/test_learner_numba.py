@@ -15,7 +15,8 @@ import pytest
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.averaging import _mark_dirty
 from ibrl_controller.learner.kdtree import KDTree, TreeBuild
-from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish, finish_one
+from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish
+from ibrl_controller.learner.policy import _finish_at_kernel
 
 
 def filled(n=400, state_dim=2, action_low=(-1.0,), action_high=(1.0,), seed=0, **kw):
@@ -56,20 +57,32 @@ def test_argsup_kernel_matches_numpy_reference(kw):
 
 
 def test_finish_kernel_equals_numpy_finish():
+    """The compiled neighbours-from-candidates (policy._finish_at_kernel: z of (s, action)
+    from the candidates' state part, the still-valid candidates, then the instances born
+    since) against neighbours._finish over the same ids."""
     rng = np.random.default_rng(2)
     z = rng.normal(size=(300, 5))
     z[7] = z[3]  # an exact duplicate (tie)
+    alive, birth = rng.random(300) < 0.9, rng.integers(0, 100, 300)
+    centre, half = np.array([0.5]), np.array([2.0])
     for _ in range(50):
-        zq = rng.normal(size=5)
-        cand = rng.choice(300, rng.integers(0, 120), replace=False)
-        cand[: len(cand) // 5] = -1  # padding entries
-        for k, radius in ((1, 2.0), (24, 2.5), (200, np.inf)):
-            ids, d2 = finish_one(zq, cand, z, k, radius)
-            rid, rd2 = _finish(zq[None], cand[None], z, k, radius)
-            assert np.array_equal(d2, rd2)  # bit-identical distances, nearest first
-            ok = np.isfinite(rd2[0])
-            assert set(ids[0][ok]) == set(rid[0][ok]) or np.unique(rd2[0][ok]).size < ok.sum()
-            assert np.all(ids[0][~ok] == -1)
+        zs, la, a = rng.normal(size=5), rng.normal(size=(5, 1)), rng.uniform(-2.0, 3.0, 1)
+        perm = rng.permutation(300)
+        cand, new = perm[: rng.integers(0, 120)], perm[200 : 200 + rng.integers(0, 10)]
+        cut = int(rng.integers(0, 100))
+        zq = zs + la @ np.clip((a - centre) / half, -1.0, 1.0)
+        for kept in (False, True):
+            ref = cand[alive[cand] & (birth[cand] < cut)] if kept else cand
+            ref = np.concatenate([ref, new])
+            for k, radius in ((1, 2.0), (24, 2.5), (200, np.inf)):
+                ids, d2 = _finish_at_kernel(
+                    zs, la, a, centre, half, cand, new, z, alive, birth, cut, kept, k, radius**2
+                )
+                rid, rd2 = _finish(zq[None], ref[None], z, k, radius)
+                assert np.array_equal(d2, rd2[0])  # bit-identical distances, nearest first
+                ok = np.isfinite(rd2[0])
+                assert set(ids[ok]) == set(rid[0][ok]) or np.unique(rd2[0][ok]).size < ok.sum()
+                assert np.all(ids[~ok] == -1)
 
 
 def brute_knn(points, alive, q, k, r2, nd):

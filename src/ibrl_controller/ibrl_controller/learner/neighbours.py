@@ -17,9 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import njit
 from .instances import InstanceMemory
-from .kdtree import EMPTY, KDTree, TreeBuild, heap_push, knn_many, sorted_out, sqdist
+from .kdtree import EMPTY, KDTree, TreeBuild, knn_many
 
 
 def _sqdist_rows(diff: np.ndarray) -> np.ndarray:
@@ -64,31 +63,6 @@ def _finish(
         pad = k - ids.shape[1]
         ids = np.pad(ids, ((0, 0), (0, pad)), constant_values=-1)
         d2 = np.pad(d2, ((0, 0), (0, pad)), constant_values=np.inf)
-    return ids, d2
-
-
-def finish_one(
-    zq: np.ndarray, cand: np.ndarray, z: np.ndarray, k: int, radius: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """_finish for one query row and a 1-D candidate array, compiled: ids (1, k), d2 (1, k)."""
-    ids, d2 = _finish_kernel(zq, cand, z, k, radius * radius)
-    return ids[None], d2[None]
-
-
-@njit
-def _finish_kernel(zq, cand, z, k, r2):
-    """The k nearest candidates within r2 (exact |zq - z_c|^2), sorted; -1 / inf padded."""
-    hd = np.empty(k)
-    hs = np.empty(k, np.int64)
-    cnt = 0
-    for c in cand:
-        if c >= 0:
-            d = sqdist(zq, z[c])
-            if d <= r2:
-                cnt = heap_push(hd, hs, cnt, k, d, c)
-    ids = np.empty(k, np.int64)
-    d2 = np.empty(k)
-    sorted_out(hd, hs, cnt, k, ids, d2)
     return ids, d2
 
 

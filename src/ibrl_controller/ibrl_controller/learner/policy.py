@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._jit import njit
-from .kdtree import select
-from .neighbours import finish_one
+from .kdtree import heap_push, select, sorted_out, sqdist
 
 if TYPE_CHECKING:
     from .qfunction import QFunction
@@ -91,10 +90,10 @@ class BeamSearch:
     def neighbours_at(self, cand: Candidates, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours (ids (1, k), d2 (1, k)) of (s, action), from the candidates."""
         q, cfg = self.q, self.q.cfg
-        z = cand.zs + cand.la @ self.to_unit(action)
         if not cand.complete:
+            z = cand.zs + cand.la @ self.to_unit(action)
             return q.index.query(z[None], cfg.k_neighbours, cfg.tau_k)
-        return finish_one(z, cand.ids, q.memory.z, cfg.k_neighbours, cfg.tau_k)
+        return self._finish(cand, action, _NO_IDS, False)
 
     def refresh(self, cand: Candidates, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours of x = (s, a) (s the candidates' state) after instances were
@@ -105,12 +104,18 @@ class BeamSearch:
         new = mem.born_since(cand.birth_cut) if cand.epoch == q.z_epoch else None
         if new is None or not cand.complete:
             return q.index.query(q.to_z(x[None]), cfg.k_neighbours, cfg.tau_k)
-        ids = cand.ids
-        ids = ids[mem.alive[ids] & (mem.birth[ids] < cand.birth_cut)]
-        if len(new):
-            ids = np.concatenate([ids, new])
-        z = cand.zs + cand.la @ self.to_unit(x[q.state_dim :])
-        return finish_one(z, ids, mem.z, cfg.k_neighbours, cfg.tau_k)
+        return self._finish(cand, x[q.state_dim :], new, True)
+
+    def _finish(self, cand, action, new, only_kept) -> tuple[np.ndarray, np.ndarray]:
+        """The k nearest within tau_k of (s, action) among the candidates (only_kept: those
+        still alive and born before the cut) and then ``new``; one compiled call."""
+        q, mem = self.q, self.q.memory
+        ids, d2 = _finish_at_kernel(
+            cand.zs, cand.la, np.asarray(action, np.float64), self.centre, self.half, cand.ids,
+            new, mem.z, mem.alive, mem.birth, cand.birth_cut, only_kept, q.cfg.k_neighbours,
+            q.cfg.tau_k**2,
+        )  # fmt: skip
+        return ids[None], d2[None]
 
     # ---------------------------------------------------------------- search
     def _start(self, state, previous, cand) -> tuple[np.ndarray, Candidates]:
@@ -180,6 +185,7 @@ class BeamSearch:
         return self.from_unit(ua[int(np.argmin(dist))])
 
 
+_NO_IDS = np.zeros(0, np.int64)
 _FRACTIONS = 0.5 ** np.arange(6)  # line-search step fractions 1, 1/2, ..., 1/32
 SCREEN_BLOCK = 4  # screened actions per candidate pruning (one action dimension)
 
@@ -541,3 +547,37 @@ def _keep(r, c, pts, rel_a, b2, quads, tau2, sel, win, n_in):
     if d <= tau2:
         sel[r, n_in[r]], win[r, n_in[r]] = d, c
         n_in[r] += 1
+
+
+@njit
+def _finish_at_kernel(zs, la, action, centre, half, cand, new, z, alive, birth, cut, kept, k, r2):
+    """BeamSearch._finish: z = zs + la @ unit(action), then the k nearest within r2 among the
+    candidates (kept: only alive ones born before ``cut``), then ``new``, pushed in that order
+    (as neighbours._finish over their concatenation, compiled)."""
+    dz, da = la.shape
+    u = np.empty(da)
+    for i in range(da):
+        u[i] = min(max((action[i] - centre[i]) / half[i], -1.0), 1.0)  # to_unit
+    zq = np.empty(dz)
+    for j in range(dz):
+        acc = 0.0
+        for i in range(da):
+            acc += la[j, i] * u[i]
+        zq[j] = zs[j] + acc
+    hd = np.empty(k)
+    hs = np.empty(k, np.int64)
+    cnt = 0
+    for c in cand:
+        if c < 0 or (kept and not (alive[c] and birth[c] < cut)):
+            continue
+        d = sqdist(zq, z[c])
+        if d <= r2:
+            cnt = heap_push(hd, hs, cnt, k, d, c)
+    for c in new:
+        d = sqdist(zq, z[c])
+        if d <= r2:
+            cnt = heap_push(hd, hs, cnt, k, d, c)
+    ids = np.empty(k, np.int64)
+    d2 = np.empty(k)
+    sorted_out(hd, hs, cnt, k, ids, d2)
+    return ids, d2

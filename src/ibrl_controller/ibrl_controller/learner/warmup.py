@@ -33,6 +33,7 @@ def warm_up() -> float:
                 a = ag.step(s, -float(s @ s))
                 s = np.clip(0.9 * s + 0.3 * a[0] + rng.normal(0, 0.3, 2), -1, 1)
             ag.q.predict(np.zeros((3, 2 + len(low))))
+            ag.q.index.candidates(np.zeros(2 + len(low)), np.inf, 1)  # a capped candidate set
             with tempfile.TemporaryDirectory() as tmp:
                 ag.save(Path(tmp) / "w.npz")
                 IBRLLearner.load(Path(tmp) / "w.npz")
