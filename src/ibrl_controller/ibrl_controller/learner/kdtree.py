@@ -22,7 +22,9 @@ _SAMPLE = 31  # points sampled per node to choose the split dimension and value
 class TreeBuild:
     """An in-progress build over a fixed snapshot of points (rows of ``points``)."""
 
-    def __init__(self, points: np.ndarray, leafsize: int, split_dims: int | None = None) -> None:
+    def __init__(
+        self, points: np.ndarray, leafsize: int, split_dims: int | None = None, perm=None
+    ) -> None:
         n = len(points)
         # split only along the first split_dims axes (default all): a tree over z = (state,
         # action) split along the state axes prunes a state-only (candidate) ball query in
@@ -32,7 +34,8 @@ class TreeBuild:
         # sequential scans; perm[p] = the snapshot row now at position p
         self.points = points
         self.leafsize = max(int(leafsize), 1)
-        self.perm = np.arange(n, dtype=np.int64)
+        # perm: 0..n-1 (given: filled by the caller beforehand, spreading the page faults)
+        self.perm = np.arange(n, dtype=np.int64) if perm is None else perm
         size = 2 * n + 1  # splits leave both sides non-empty: at most 2n - 1 nodes
         # np.empty: the pages are touched only as nodes are made (no O(n) start-up cost)
         self.nodes = np.empty((size, 5), np.int64)  # start, end, dim (-1: leaf), left, depth
@@ -70,11 +73,12 @@ class TreeBuild:
             )  # fmt: skip
         return self.done
 
-    def finish(self) -> KDTree:
+    def finish(self, slots: np.ndarray | None = None) -> KDTree:
+        """The finished tree; ``slots``: its slot array (filled by the caller), else -1s."""
         self.run(np.inf)
         m = int(self.ctr[0])
         return KDTree(self.points, self.perm, self.nodes[:m, :4].copy(), self.split[:m].copy(),
-                      int(self.nodes[:m, 4].max()) if m else 0)  # fmt: skip
+                      int(self.nodes[:m, 4].max()) if m else 0, slots)  # fmt: skip
 
 
 class KDTree:
@@ -83,11 +87,11 @@ class KDTree:
     has points [start, end) = nodes[c, :2], split dimension nodes[c, 2] (-1: leaf) at value
     split[c], children nodes[c, 3] (below the split) and nodes[c, 3] + 1."""
 
-    def __init__(self, points, perm, nodes, split, max_depth) -> None:
+    def __init__(self, points, perm, nodes, split, max_depth, slots=None) -> None:
         self.points, self.perm, self.nodes, self.split = points, perm, nodes, split
         self.max_depth = max_depth
         self.n = len(points)
-        self.slots = np.full(self.n, -1, np.int64)
+        self.slots = np.full(self.n, -1, np.int64) if slots is None else slots
 
     @classmethod
     def build(cls, points: np.ndarray, leafsize: int, split_dims: int | None = None) -> KDTree:

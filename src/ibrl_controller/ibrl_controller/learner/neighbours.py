@@ -424,9 +424,15 @@ class _Rebuild:
         self.filled = 0  # snapshot rows copied so far
         self.builds: tuple[TreeBuild, ...] = ()
         self.trees: tuple[KDTree, KDTree | None] | None = None
-        self.pos: list[np.ndarray] = []  # per tree: slot -> point of the new tree
-        self.final = 0  # rows whose slot and map entries are filled
         n_trees = 1 if proj is None else 2
+        # arrays of the new tree(s) filled step by step in the copy phase, so that no step
+        # touches a large fresh allocation at once (~1 us per 4 KiB page on first touch):
+        # the point permutations (0..n-1), the slot -> point maps (-1 = none)
+        self.perms = [np.empty(n, np.int64) for _ in range(n_trees)]
+        cap = index.memory.capacity
+        self.pos: list[np.ndarray] = [np.empty(cap, np.int64) for _ in range(n_trees)]
+        self.pos_filled = 0  # leading entries of the maps set to -1
+        self.final = 0  # rows whose slot and map entries are filled
         total = n + TreeBuild.total_work(n, index.leafsize) * n_trees + n
         self.budget = -(-total // spread) if spread > 1 else np.inf  # done within spread
 
@@ -454,27 +460,39 @@ class _Rebuild:
         self.points[a:e] = self.index.memory.z[self.ids[a:e]]
         if self.points_y is not None:
             self.points_y[a:e] = self.points[a:e] @ self.proj
+        self._prefill(a, e)
         self.filled = e
         if e == len(self.ids) and not self.builds:
             leaf = self.index.leafsize
             # a diagonal Sigma: the z tree also answers the candidate (state-only) queries, so
             # it splits along the state axes only
-            self.builds = (TreeBuild(self.points, leaf, self.index.state_dims),)
+            self.builds = (TreeBuild(self.points, leaf, self.index.state_dims, self.perms[0]),)
             if self.points_y is not None:
-                self.builds += (TreeBuild(self.points_y, leaf),)
+                self.builds += (TreeBuild(self.points_y, leaf, None, self.perms[1]),)
+
+    def _prefill(self, a: int, e: int) -> None:
+        """perms[a:e] = a..e-1 and the maps' matching share of -1s (all of them at the end)."""
+        n, cap = len(self.ids), len(self.pos[0])
+        for perm in self.perms:
+            perm[a:e] = np.arange(a, e)
+        upto = cap if e == n else (cap * e) // n
+        for pos in self.pos:
+            pos[self.pos_filled : upto] = -1
+        self.pos_filled = max(self.pos_filled, upto)
 
     def fill_from(self, points: np.ndarray) -> None:
         """The snapshot rows given (a checkpoint), instead of copying them from memory."""
         self.points[: len(points)] = points
         if self.points_y is not None:
             self.points_y[: len(points)] = points @ self.proj
+        self._prefill(0, len(points))
         self.filled = len(points)
         self._copy(0)
 
     def _make_trees(self) -> None:
-        trees = [b.finish() for b in self.builds]
+        # slots: every entry is written by _finalise before the swap
+        trees = [b.finish(np.empty(len(self.ids), np.int64)) for b in self.builds]
         self.trees = (trees[0], trees[1] if len(trees) > 1 else None)
-        self.pos = [np.full(self.index.memory.capacity, -1, np.int64) for _ in trees]
 
     def _finalise(self, rows: float) -> None:
         a = self.final
@@ -523,6 +541,7 @@ class _Rebuild:
         b.points[: len(pts)] = pts
         if b.points_y is not None:
             b.points_y[: len(pts)] = pts @ b.proj
+        b._prefill(0, len(pts))
         b.filled = len(pts)
         if b.filled == len(b.ids):
             b._copy(0)  # make the builds
