@@ -1,10 +1,13 @@
 """Benchmark one IBRL control step (agent.step: beam-search action selection + TD update +
 storage/averaging upkeep) on one core, in a 5-D state-action space (4-D state + 1-D action).
 
-Prints, per memory size: median / p99 / max step time, the same step with a brute-force
-neighbour search (numpy scan over all instances for every query, no tree), the ratio, and the
-memory per instance. The memory is filled to its bound (max_instances = N) with instances
-spread over the state-action box, so every stored example triggers the size bound (averaging).
+Prints, per memory size: median / p99 / max step time; the same step with a brute-force
+neighbour search ("brute": a numpy scan over all instances for every neighbour query, no tree;
+the beam search still works on one state's candidate set, found by one scan), and the
+textbook step ("naive": also every Q evaluation of the beam search a regression over all
+instances), each with its ratio; the memory per instance. The memory is filled to its bound
+(max_instances = N) with instances spread over the state-action box, so every stored example
+triggers the size bound (averaging).
 
     .venv/bin/python bench/bench_learner_step.py                  # ~1-2 min
     .venv/bin/python bench/bench_learner_step.py --steps 5000 --sizes 1000 10000 50000 100000
@@ -25,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_contr
 import numpy as np
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner.policy import BeamSearch, Candidates
 
 STATE_DIM = 4
 CLOCK = time.perf_counter  # --cpu-time: time.thread_time (robust on a shared, busy machine)
@@ -43,6 +47,26 @@ def make_learner(n: int, search: str, args) -> IBRLLearner:
     )
     ones = np.ones(STATE_DIM)
     return IBRLLearner(STATE_DIM, [-1.0], [1.0], cfg, -ones, ones, seed=0)
+
+
+class NaiveSearch(BeamSearch):
+    """The textbook step: every Q evaluation of the beam search is a kernel regression over
+    all instances (numpy: the squared distances to every instance, the k nearest within
+    tau_k by np.partition), no candidate set, no pruning; the same actions as BeamSearch."""
+
+    def candidates(self, state: np.ndarray) -> Candidates:
+        c = super().candidates(state)  # for zs and la; the candidate set is then everything
+        ids = self.q.memory.alive_ids()
+        return Candidates(c.zs, c.la, ids, self.q.memory.z[ids], True, c.birth_cut, c.epoch)
+
+    def argsup(self, state, table=None, previous=None, cand=None) -> np.ndarray:
+        return self.argsup_reference(state, table, previous, cand)
+
+
+def make_naive(n: int, args) -> IBRLLearner:
+    ag = make_learner(n, "brute", args)
+    ag.q.search = NaiveSearch(ag.q)
+    return ag
 
 
 def fill(learner: IBRLLearner, n: int, rng: np.random.Generator) -> None:
@@ -99,6 +123,9 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000, 50000, 100000])
     ap.add_argument("--steps", type=int, default=1500, help="timed steps per size (kd-tree)")
     ap.add_argument("--brute-steps", type=int, default=150, help="timed steps, brute force")
+    ap.add_argument(
+        "--naive-steps", type=int, default=20, help="timed steps, textbook step (0: skip)"
+    )
     ap.add_argument("--warmup", type=int, default=100)
     ap.add_argument("--k", type=int, default=24)
     ap.add_argument("--beams", type=int, default=4, help="refined beams (+ the preferred one)")
@@ -129,7 +156,8 @@ def main() -> None:
     )
     hdr = (
         f"{'N':>7} | {'median ms':>9} {'p99 ms':>7} {'max ms':>7} | {'brute med':>9} "
-        f"{'brute p99':>9} | {'speed-up':>8} | {'B/inst':>6} | {'cand':>5} {'rebuilds':>8}"
+        f"{'brute p99':>9} | {'speed-up':>8} | {'naive med':>9} {'speed-up':>8} | "
+        f"{'B/inst':>6} | {'cand':>5} {'rebuilds':>8}"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -145,11 +173,18 @@ def main() -> None:
         bf = make_learner(n, "brute", args)
         fill(bf, n, np.random.default_rng(n))
         tb = run(bf, args.brute_steps, min(args.warmup, 20), np.random.default_rng(1))
+        nmed = np.nan
+        if args.naive_steps:
+            nv = make_naive(n, args)
+            fill(nv, n, np.random.default_rng(n))
+            tn = run(nv, args.naive_steps, 3, np.random.default_rng(1))
+            nmed = np.median(tn) * 1e3
         med, p99, mx = (np.median(t) * 1e3, np.percentile(t, 99) * 1e3, t.max() * 1e3)
         bmed, bp99 = np.median(tb) * 1e3, np.percentile(tb, 99) * 1e3
         print(
             f"{n:>7} | {med:>9.3f} {p99:>7.3f} {mx:>7.2f} | {bmed:>9.3f} {bp99:>9.3f} | "
-            f"{bmed / med:>7.1f}x | {bpi:>6.0f} | {cand:>5} {rebuilds:>8}",
+            f"{bmed / med:>7.1f}x | {nmed:>9.2f} {nmed / med:>7.0f}x | {bpi:>6.0f} | "
+            f"{cand:>5} {rebuilds:>8}",
             flush=True,
         )
 

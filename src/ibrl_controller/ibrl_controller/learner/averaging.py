@@ -100,11 +100,12 @@ class SizeBound:
         return ids, d2, q.mean_values(ids), q.mean_values(slots)
 
     def scores(self, slots: np.ndarray) -> np.ndarray:
-        """Score of each slot (one neighbour query for the batch, then a compiled kernel)."""
-        cfg = self.q.cfg
-        ids, d2, v, vi = self._local_sets(slots)
+        """Score of each slot (one neighbour query for the batch, then a compiled kernel that
+        also drops the self hits and reads the values: _local_sets in the reference)."""
+        q, cfg = self.q, self.q.cfg
+        ids, d2 = q.index.query(q.memory.z[slots], cfg.k_neighbours + 1, cfg.tau_k)
         return _scores_kernel(
-            slots, ids, d2, v, vi, self.q.memory.z, cfg.tau_k**2, cfg.prior_weight, cfg.prior_q
+            slots, ids, d2, q.memory.q, q.memory.z, cfg.tau_k**2, cfg.prior_weight, cfg.prior_q
         )
 
     def scores_reference(self, slots: np.ndarray) -> np.ndarray:
@@ -253,12 +254,29 @@ def _mark_dirty(slots, alive, dirty):
     return np.sort(out[:n])
 
 
+@njit(inline=True)
+def _mean_value(qtab, c):
+    """QFunction.mean_values for one slot: the mean over the value tables."""
+    return qtab[0, c] if qtab.shape[0] == 1 else 0.5 * (qtab[0, c] + qtab[1, c])
+
+
 @njit
-def _scores_kernel(slots, ids, d2, v, vi, z, tau2, w0, q0):
+def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
     """score_i = |Q_i - Q^{-i}(x_i)| + (1/K) sum_j w_ji |Q_i - Q(x_j)| / (W_j - w_ji) per row
-    (SizeBound.scores_reference, the same arithmetic row by row). Q(x_j) and W_j over the
+    (SizeBound.scores_reference, the same arithmetic row by row). ids, d2: each slot's K + 1
+    nearest (itself among them: dropped here, as _local_sets does). Q(x_j) and W_j over the
     local set {i} + N(i); pairwise weights from |z_a|^2 + |z_b|^2 - 2 z_a . z_b."""
     m, k = ids.shape
+    ids = ids.copy()
+    d2 = d2.copy()
+    v = np.empty((m, k))
+    vi = np.empty(m)
+    for r in range(m):
+        vi[r] = _mean_value(qtab, slots[r])
+        for c in range(k):
+            if ids[r, c] == slots[r]:
+                ids[r, c], d2[r, c] = -1, np.inf
+            v[r, c] = _mean_value(qtab, max(ids[r, c], 0))
     dz = z.shape[1]
     out = np.empty(m)
     loc = np.empty(k + 1, np.int64)

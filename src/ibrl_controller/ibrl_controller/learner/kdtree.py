@@ -44,8 +44,9 @@ class TreeBuild:
         self.split[0] = 0.0
         self.queue = np.empty(size, np.int64)
         self.queue[0] = 0
-        # n_nodes, queue head, queue tail, node being scanned, scan index, store index, work
-        self.ctr = np.array([1, 0, 1, -1, 0, 0, 0], np.int64)
+        # n_nodes, queue head, queue tail, node being scanned, scan index, store index, work,
+        # deepest node
+        self.ctr = np.array([1, 0, 1, -1, 0, 0, 0, 0], np.int64)
         self.done = n == 0
 
     @property
@@ -77,15 +78,18 @@ class TreeBuild:
         """The finished tree; ``slots``: its slot array (filled by the caller), else -1s."""
         self.run(np.inf)
         m = int(self.ctr[0])
-        return KDTree(self.points, self.perm, self.nodes[:m, :4].copy(), self.split[:m].copy(),
-                      int(self.nodes[:m, 4].max()) if m else 0, slots)  # fmt: skip
+        # views of the used rows, no copy (a copy's fresh pages cost ~100 us at 50k; the
+        # buffer's untouched rows were never backed by memory). Column 4 (depth) is unused.
+        return KDTree(self.points, self.perm, self.nodes[:m], self.split[:m], int(self.ctr[7]),
+                      slots)  # fmt: skip
 
 
 class KDTree:
     """A finished tree. ``points`` are in tree order; ``perm[p]`` is tree point p's row in the
     snapshot; ``slots[p]`` its instance slot, -1 for a tombstone (skipped by queries). Node c
     has points [start, end) = nodes[c, :2], split dimension nodes[c, 2] (-1: leaf) at value
-    split[c], children nodes[c, 3] (below the split) and nodes[c, 3] + 1."""
+    split[c], children nodes[c, 3] (below the split) and nodes[c, 3] + 1 (further columns,
+    if any, are the build's)."""
 
     def __init__(self, points, perm, nodes, split, max_depth, slots=None) -> None:
         self.points, self.perm, self.nodes, self.split = points, perm, nodes, split
@@ -225,6 +229,7 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target, split_dims
             split[c] = split[c + 1] = 0.0
             nodes[c, 3] = nodes[c + 1, 3] = -1
             nodes[c, 4] = nodes[c + 1, 4] = nodes[node, 4] + 1
+            ctr[7] = max(ctr[7], nodes[node, 4] + 1)
             queue[ctr[2]], queue[ctr[2] + 1] = c, c + 1
             ctr[2] += 2
             ctr[3] = -1
