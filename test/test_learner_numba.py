@@ -16,7 +16,7 @@ from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.averaging import _mark_dirty
 from ibrl_controller.learner.kdtree import KDTree, TreeBuild
 from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish
-from ibrl_controller.learner.policy import _finish_at_kernel
+from ibrl_controller.learner.policy import _finish_at_kernel, _prune_k
 
 
 def filled(n=400, state_dim=2, action_low=(-1.0,), action_high=(1.0,), seed=0, **kw):
@@ -54,6 +54,80 @@ def test_argsup_kernel_matches_numpy_reference(kw):
             qa, qr = ag.q.predict(np.array([[*s, *a], [*s, *r]]), table)
             assert qa == pytest.approx(qr, rel=1e-9, abs=1e-9)
     assert same >= 0.9 * 3 * n
+
+
+def test_argsup_kernel_matches_reference_on_crowded_candidates():
+    """Candidate sets crowded around one state-action (as a trajectory's own instances are):
+    hundreds within tau_k of the greedy action, so the k-nearest pruning of the screening
+    blocks and line searches (policy._prune_k) decides most evaluations."""
+    cfg = LearnerConfig(bandwidth=0.15, max_instances=10_000, value_estimator="single")
+    ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=0)
+    rng = np.random.default_rng(5)
+    x = np.clip(rng.normal(0.0, 0.12, (3000, 3)), -1, 1)
+    v = np.sin(4 * x[:, 2]) - x[:, 0] ** 2 + rng.normal(0, 0.05, 3000)
+    ag.q.add_instances(x, v)
+    crowded = 0
+    for _ in range(30):
+        s = rng.normal(0.0, 0.05, 2)
+        cand = ag.q.search.candidates(s)
+        z0 = cand.zs + cand.la[:, 0] * 0.0  # the centre action
+        crowded += np.sum(((z0 - cand.zc) ** 2).sum(axis=1) <= cfg.tau_k**2) > 4 * cfg.k_neighbours
+        a = ag.q.search.argsup(s, None, None, cand)
+        r = ag.q.search.argsup_reference(s, None, None, cand)
+        qa, qr = ag.q.predict(np.array([[*s, *a], [*s, *r]]))
+        assert np.allclose(a, r, rtol=0, atol=1e-9) or qa == pytest.approx(qr, rel=1e-9)
+    assert crowded >= 25  # the case this test is about
+
+
+def test_prune_k_keeps_every_candidate_among_the_k_nearest():
+    """_prune_k's bound: at any action of the interval, every candidate among the k nearest
+    within tau_k (ties at the k-th included) survives the pruning."""
+    rng = np.random.default_rng(7)
+    for trial in range(200):
+        k, tau2, m00 = int(rng.integers(1, 30)), 4.0, 40.0
+        nc = int(rng.integers(k + 1, 300))  # the kernel prunes only more than k candidates
+        rel_a = rng.uniform(0.0, 6.0, nc)
+        b2 = rng.normal(0.0, 8.0, (1, nc))
+        if trial % 10 == 0:
+            rel_a[: nc // 2] = rel_a[0]  # ties
+            b2[0, : nc // 2] = b2[0, 0]
+        a_lo = rng.uniform(-1.0, 0.9)
+        a_hi = min(a_lo + rng.uniform(0.0, 0.3), 1.0)
+        sub = np.arange(nc)
+        n = _prune_k(sub, nc, a_lo, a_hi, rel_a, b2, m00, k, tau2, np.empty(nc), np.empty(nc))
+        kept = set(sub[:n].tolist())
+        assert list(sub[:n]) == sorted(kept)  # the order is kept
+        for a in np.r_[a_lo, a_hi, rng.uniform(a_lo, a_hi, 20)]:
+            d2 = a * b2[0] + rel_a + m00 * a * a
+            within = np.flatnonzero(d2 <= tau2)
+            if len(within) > k:
+                cut = np.partition(d2[within], k - 1)[k - 1]
+                within = within[d2[within] <= cut]
+            assert set(within.tolist()) <= kept
+
+
+def test_kdtree_ball_equals_brute_force():
+    """KDTree.ball (the candidate query): every live point within r2, pending included, in
+    scan order; n = cap + 1 when there are more than cap."""
+    rng = np.random.default_rng(4)
+    pts = rng.normal(size=(600, 5))
+    tree = KDTree.build(pts, 8, 4)
+    alive = rng.random(600) > 0.2
+    tree.set_slots(np.arange(600) + 1000, alive)
+    pend_pts = rng.normal(size=(40, 5))
+    pend_slots = np.arange(40) + 5000
+    for _ in range(40):
+        q = rng.normal(size=5)
+        for r2, nd, cap in ((1.0, 4, 1000), (3.0, 4, 1000), (2.0, 5, 1000), (3.0, 4, 10)):
+            got, n = tree.ball(q, cap, r2, pend_slots, pend_pts, nd)
+            want = {i + 1000 for i in np.flatnonzero(((pts[:, :nd] - q[:nd]) ** 2).sum(1) <= r2)}
+            want = {s for s in want if alive[s - 1000]}
+            near = ((pend_pts - q)[:, :nd] ** 2).sum(axis=1) <= r2
+            want |= set(pend_slots[near].tolist())
+            if len(want) > cap:
+                assert n == cap + 1 and len(got) == cap and set(got) <= want
+            else:
+                assert n == len(want) and set(got) == want and len(got) == n
 
 
 def test_finish_kernel_equals_numpy_finish():

@@ -513,13 +513,14 @@ def _argsup_kernel(
 
 @njit
 def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m00, k, tau2, tmp, dmin):
-    """Drop from sub[:n_sub] the candidates that cannot be among the k nearest (or within
-    tau_k) at any action in [a_lo, a_hi] (one action dimension); returns the new count, the
-    order kept. d2_c(a) = A_c + 2 B_c a + M a^2 is convex in a, so over the interval it is at
-    most its larger endpoint value and at least its value at the clipped vertex. With U the
-    k-th smallest of those maxima, every action of the interval has k candidates at d2 <= U,
-    so a candidate whose minimum exceeds min(U, tau_k^2) is never used: the line search gives
-    exactly the same result on the rest (slack 1e-9: rounding never drops a used one)."""
+    """Drop from sub[:n_sub] (n_sub > k) the candidates that cannot be among the k nearest
+    (or within tau_k) at any action in [a_lo, a_hi] (one action dimension); returns the new
+    count, the order kept. d2_c(a) = A_c + 2 B_c a + M a^2 is convex in a, so over the
+    interval it is at most its larger endpoint value and at least its value at the clipped
+    vertex. With U the k-th smallest of those maxima, every action of the interval has k
+    candidates at d2 <= U, so a candidate whose minimum exceeds min(U, tau_k^2) is never
+    used: the line search gives exactly the same result on the rest (slack 1e-9: rounding
+    never drops a used one)."""
     wid = 1e-9 * (1.0 + abs(a_lo) + abs(a_hi))
     a_lo, a_hi = a_lo - wid, a_hi + wid
     for t in range(n_sub):
