@@ -93,8 +93,10 @@ def test_prune_k_keeps_every_candidate_among_the_k_nearest():
             b2[0, : nc // 2] = b2[0, 0]
         a_lo = rng.uniform(-1.0, 0.9)
         a_hi = min(a_lo + rng.uniform(0.0, 0.3), 1.0)
-        sub = np.arange(nc)
-        n = _prune_k(sub, nc, a_lo, a_hi, rel_a, b2, m00, k, tau2, np.empty(nc), np.empty(nc))
+        sub, vert = np.arange(nc), -b2[0] / (2.0 * m00)
+        n, ub = _prune_k(
+            sub, nc, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, np.empty(nc), np.empty(nc)
+        )
         kept = set(sub[:n].tolist())
         assert list(sub[:n]) == sorted(kept)  # the order is kept
         for a in np.r_[a_lo, a_hi, rng.uniform(a_lo, a_hi, 20)]:
@@ -104,6 +106,7 @@ def test_prune_k_keeps_every_candidate_among_the_k_nearest():
                 cut = np.partition(d2[within], k - 1)[k - 1]
                 within = within[d2[within] <= cut]
             assert set(within.tolist()) <= kept
+            assert np.all(d2[within] <= ub)  # the bound on the k nearest
 
 
 def test_kdtree_ball_equals_brute_force():

@@ -366,9 +366,11 @@ def _argsup_kernel(
     # of the quadratic d2_c(a) = tau_k^2, widened: a superset; the exact test is d2 <= tau2)
     lo = np.full(nc, -np.inf)
     hi = np.full(nc, np.inf)
+    vert = np.empty(nc)  # the action nearest each candidate (the quadratic's vertex)
     if da == 1 and m[0, 0] > 0.0:
         t2 = tau2 * (1.0 + 1e-9) + 1e-12
         for c in range(nc):
+            vert[c] = -b2[0, c] / (2.0 * m[0, 0])
             disc = b2[0, c] * b2[0, c] - 4.0 * m[0, 0] * (rel_a[c] - t2)
             if disc < 0.0:
                 lo[c], hi[c] = np.inf, -np.inf  # never within
@@ -389,6 +391,7 @@ def _argsup_kernel(
     blk_n = np.zeros(n_blk, np.int64)
     blk_lo = np.empty(n_blk)
     blk_hi = np.empty(n_blk)
+    blk_ub = np.empty(n_blk)
     if da == 1:
         r0 = 0
         while r0 < ng:
@@ -399,20 +402,23 @@ def _argsup_kernel(
                 if lo[c] <= a_hi and hi[c] >= a_lo:
                     sub[n_sub] = c
                     n_sub += 1
+            ub = np.inf
             if n_sub > k and m[0, 0] > 0.0:
-                n_sub = _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m[0, 0], k, tau2, tmp, dmin)
+                n_sub, ub = _prune_k(
+                    sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin
+                )
             for t in range(n_sub):
                 for r in range(r0, r1 + 1):
-                    _keep(r, sub[t], pts, rel_a, b2, quads, tau2, sel, win, n_in)
+                    _keep(r, sub[t], pts, rel_a, b2, quads, tau2, ub, sel, win, n_in)
             if r0 > 0:
                 j = (r0 - 1) // SCREEN_BLOCK
-                blk_lo[j], blk_hi[j], blk_n[j] = a_lo, a_hi, n_sub
+                blk_lo[j], blk_hi[j], blk_n[j], blk_ub[j] = a_lo, a_hi, n_sub, ub
                 blk_ids[j, :n_sub] = sub[:n_sub]
             r0 = r1 + 1
     else:
         for c in range(nc):
             for r in range(ng):
-                _keep(r, c, pts, rel_a, b2, quads, tau2, sel, win, n_in)
+                _keep(r, c, pts, rel_a, b2, quads, tau2, np.inf, sel, win, n_in)
     for r in range(ng):
         qg[r] = _beam_q(n_in[r], sel[r], win[r], b2, vals, k, w0, q0, tmp, uams[r], gg[r], sums)
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
@@ -437,6 +443,7 @@ def _argsup_kernel(
                 continue
             any_active = True
             n_sub = 0
+            ub = np.inf  # no candidate beyond it is among the k nearest (_prune_k)
             if da == 1:  # trials lie in [a, a + h] (or [a - h, a], by the gradient's sign):
                 # the candidates whose interval meets it
                 a_lo, a_hi = ua[b, 0], ua[b, 0]
@@ -447,8 +454,8 @@ def _argsup_kernel(
                 j = 0
                 while j < n_blk and not (blk_lo[j] <= a_lo and a_hi <= blk_hi[j]):
                     j += 1
-                if j < n_blk:  # within a screening block: its list (a superset)
-                    n_sub = blk_n[j]
+                if j < n_blk:  # within a screening block: its list (a superset) and bound
+                    n_sub, ub = blk_n[j], blk_ub[j]
                     sub[:n_sub] = blk_ids[j, :n_sub]
                 else:
                     for c in range(nc):
@@ -456,7 +463,9 @@ def _argsup_kernel(
                             sub[n_sub] = c
                             n_sub += 1
                 if n_sub > k and m[0, 0] > 0.0:
-                    n_sub = _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m[0, 0], k, tau2, tmp, dmin)
+                    n_sub, ub = _prune_k(
+                        sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin
+                    )
             else:
                 quad = 0.0
                 for i in range(da):
@@ -481,7 +490,7 @@ def _argsup_kernel(
                     for i in range(1, da):
                         d += trials[f, i] * b2[i, c]
                     d = d + rel_a[c] + quads[f]
-                    if d <= tau2:
+                    if d <= tau2 and d <= ub:
                         sel[f, n_in[f]], win[f, n_in[f]] = d, c
                         n_in[f] += 1
             best_q = -np.inf
@@ -512,7 +521,7 @@ def _argsup_kernel(
 
 
 @njit
-def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m00, k, tau2, tmp, dmin):
+def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, tmp, dmin):
     """Drop from sub[:n_sub] (n_sub > k) the candidates that cannot be among the k nearest
     (or within tau_k) at any action in [a_lo, a_hi] (one action dimension); returns the new
     count, the order kept. d2_c(a) = A_c + 2 B_c a + M a^2 is convex in a, so over the
@@ -520,32 +529,35 @@ def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, m00, k, tau2, tmp, dmin):
     vertex. With U the k-th smallest of those maxima, every action of the interval has k
     candidates at d2 <= U, so a candidate whose minimum exceeds min(U, tau_k^2) is never
     used: the line search gives exactly the same result on the rest (slack 1e-9: rounding
-    never drops a used one)."""
+    never drops a used one). vert: each candidate's vertex -B_c / M. Returns (count, U with
+    the slack): at every action of the interval only candidates at d2 <= U can be used."""
     wid = 1e-9 * (1.0 + abs(a_lo) + abs(a_hi))
     a_lo, a_hi = a_lo - wid, a_hi + wid
     for t in range(n_sub):
         c = sub[t]
         f_lo = a_lo * b2[0, c] + rel_a[c] + m00 * a_lo * a_lo
         f_hi = a_hi * b2[0, c] + rel_a[c] + m00 * a_hi * a_hi
-        v = min(max(-b2[0, c] / (2.0 * m00), a_lo), a_hi)
+        v = min(max(vert[c], a_lo), a_hi)
         tmp[t] = max(f_lo, f_hi)
         dmin[t] = v * b2[0, c] + rel_a[c] + m00 * v * v
     u = select(tmp, n_sub, k - 1)
-    bound = min(u, tau2)
+    ub = u + 1e-9 * (1.0 + abs(u))
+    bound = min(tau2, u)
     bound += 1e-9 * (1.0 + abs(bound))
     n = 0
     for t in range(n_sub):
         if dmin[t] <= bound:
             sub[n] = sub[t]
             n += 1
-    return n
+    return n, ub
 
 
 @njit(inline=True)
-def _keep(r, c, pts, rel_a, b2, quads, tau2, sel, win, n_in):
-    """Append candidate c to action r's row if d2_c(pts[r]) <= tau2."""
+def _keep(r, c, pts, rel_a, b2, quads, tau2, ub, sel, win, n_in):
+    """Append candidate c to action r's row if d2_c(pts[r]) <= tau2 and <= ub (_prune_k's
+    bound: beyond it c is not among the k nearest)."""
     d = _d2(pts[r], c, rel_a, b2, quads[r])
-    if d <= tau2:
+    if d <= tau2 and d <= ub:
         sel[r, n_in[r]], win[r, n_in[r]] = d, c
         n_in[r] += 1
 
