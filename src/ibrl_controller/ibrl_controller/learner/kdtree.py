@@ -2,7 +2,8 @@
 
 The tree splits a node at the median of a small strided sample along the sample's widest
 dimension (among the first ``split_dims``), down to ``leafsize`` points per leaf. Building is
-a resumable state machine whose unit of work is one point scanned by a partition pass:
+a resumable state machine whose unit of work is one point scanned by a partition pass (or
+one node taken off the queue):
 ``TreeBuild.run(units)`` does exactly that many units, so a rebuild can be spread over many
 control steps with a bounded cost per step (neighbours.py), and the tree after W units is the
 same however the units were sliced (deterministic; a checkpoint re-runs W units). Queries are
@@ -60,9 +61,10 @@ class TreeBuild:
 
     @staticmethod
     def total_work(n: int, leafsize: int) -> int:
-        """About how many units a build of n points takes (n per tree level)."""
+        """About how many units a build of n points takes (n per tree level, and a unit per
+        node: about 4 n / leafsize of them)."""
         levels = max(int(np.ceil(np.log2(max(n, 1) / max(leafsize, 1)))), 0) + 1
-        return n * levels
+        return n * levels + 4 * n // max(leafsize, 1)
 
     def run(self, units: float) -> bool:
         """Do up to ``units`` more units of work (np.inf: finish); True when complete."""
@@ -171,6 +173,7 @@ def _build_run(pts, perm, nodes, split, queue, ctr, leafsize, target, split_dims
                 return True
             node = queue[ctr[1]]
             ctr[1] += 1
+            ctr[6] += 1  # a unit per node taken (leaves too: thousands at the end)
             s, e = nodes[node, 0], nodes[node, 1]
             m = e - s
             if m <= leafsize:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._jit import njit
 from .instances import InstanceMemory
 from .kdtree import EMPTY, KDTree, TreeBuild, knn_many
 
@@ -158,6 +159,10 @@ class NeighbourIndex:
         self.projection: np.ndarray | None = None
         self.state_dims: int | None = None  # y-distance = z-distance over z[:state_dims]
         self._build: _Rebuild | None = None
+        # two buffers for the snapshots' slots, alternating between builds (the tree in use
+        # keeps its snapshot's slots): no fresh 8 bytes per instance per build
+        self._snap_bufs: list[np.ndarray | None] = [None, None]
+        self._snap_turn = 0
 
     def _spread(self) -> int:
         """Changes over which an incremental rebuild is spread."""
@@ -171,7 +176,7 @@ class NeighbourIndex:
         old = self._pend  # re-project the pending instances
         y_dim = self.memory.dim if projection is None or state_dims else projection.shape[1]
         self._pend = _Pending(self.memory.dim, y_dim)
-        self._pend.append(old.slots[: old.n], old.z[: old.n], self._y_of)
+        self._pend.append(old.slots[: old.n], old.z[: old.n], self._y_of, old.birth[: old.n])
 
     @property
     def tree_points(self) -> np.ndarray:
@@ -207,7 +212,7 @@ class NeighbourIndex:
 
     def add(self, slots: np.ndarray) -> None:
         self._ensure()
-        self._pend.append(slots, self.memory.z[slots], self._y_of)
+        self._pend.append(slots, self.memory.z[slots], self._y_of, self.memory.birth[slots])
         self._changed()
 
     def remove(self, slots: np.ndarray) -> None:
@@ -226,6 +231,14 @@ class NeighbourIndex:
             else:
                 self._pend.remove(s)
         self._changed()
+
+    def snapshot(self) -> np.ndarray:
+        """The alive slots now (ascending), in the buffer the tree in use does not hold."""
+        mem, t = self.memory, self._snap_turn
+        buf = self._snap_bufs[t]
+        if buf is None or len(buf) < mem.high:
+            buf = self._snap_bufs[t] = np.empty(mem.capacity, np.int64)
+        return buf[: _alive_slots(mem.alive, mem.high, buf)]
 
     def _changed(self) -> None:
         """One change: advance a running build (bounded work), or start one when due."""
@@ -259,17 +272,18 @@ class NeighbourIndex:
             self.slot_tree_pos_y = np.full(cap, -1, np.int64)
         # snapshot rows removed since the snapshot (slot dead, or reused): tombstones (each
         # removed once: a reused slot's new instance is born after the cut, never noted)
-        rem = np.array(b.removed, np.int64)
+        rem = np.sort(np.array(b.removed, np.int64))  # sorted: in-order access to the maps
         for t, p in ((tree, self.slot_tree_pos), (tree_y, self.slot_tree_pos_y)):
             if t is not None and len(rem):
                 at = p[rem]
                 hit = at >= 0
-                t.slots[at[hit]] = -1
+                t.slots[np.sort(at[hit])] = -1
                 p[rem[hit]] = -1
         self.n_dead = len(b.removed)
         # pending keeps the instances born after the snapshot
-        self._pend.keep(self.memory.birth[self._pend.slots[: self._pend.n]] >= b.cut)
+        self._pend.keep_born_from(b.cut)
         self._build = None
+        self._snap_turn ^= 1  # the next snapshot goes to the other buffer
         self.rebuilds += 1
 
     def _set_live(self, live: np.ndarray) -> None:
@@ -347,7 +361,7 @@ class NeighbourIndex:
         self._ensure()
         ids = np.array(s["tree_ids"], np.int64)
         pts = np.array(s["tree_points"], float).reshape(len(ids), self.memory.dim)
-        b = _Rebuild(self, ids, self.memory.birth[ids], 1)
+        b = _Rebuild(self, ids, 1)
         b.fill_from(pts)
         while not b.advance():
             pass
@@ -357,7 +371,7 @@ class NeighbourIndex:
         if self.tree is not None:  # the saved tombstones
             self._set_live(np.array(s["tree_live"], np.bool_))
         pend = np.array(s["pending"], np.int64)
-        self._pend.append(pend, self.memory.z[pend], self._y_of)
+        self._pend.append(pend, self.memory.z[pend], self._y_of, self.memory.birth[pend])
         self.n_dead = int(s["n_dead"])
         if "build_ids" in s:
             self._build = _Rebuild.from_state(self, s, self._spread())
@@ -369,20 +383,24 @@ class NeighbourIndex:
 
 
 class _Pending:
-    """The pending instances as growable arrays (slots, z, y) in insertion order, so a query
-    scans them without building arrays per call."""
+    """The pending instances as growable arrays (slots, z, y, birth stamps) in insertion
+    order, so a query scans them without building arrays per call. Insertion order is birth
+    order (stamps only grow), so the instances born after a cut are a suffix."""
+
+    _FIELDS = ("slots", "z", "y", "birth")
 
     def __init__(self, dim: int, y_dim: int) -> None:
         self.n = 0
         self.slots = np.zeros(64, np.int64)
         self.z = np.zeros((64, dim))
         self.y = np.zeros((64, y_dim))
+        self.birth = np.zeros(64, np.int64)
 
-    def append(self, slots: np.ndarray, z: np.ndarray, y_of) -> None:
+    def append(self, slots: np.ndarray, z: np.ndarray, y_of, birth: np.ndarray) -> None:
         m = len(slots)
         if self.n + m > len(self.slots):
             cap = max(2 * len(self.slots), self.n + m)
-            for name in ("slots", "z", "y"):
+            for name in self._FIELDS:
                 old = getattr(self, name)
                 new = np.zeros((cap, *old.shape[1:]), old.dtype)
                 new[: self.n] = old[: self.n]
@@ -390,19 +408,23 @@ class _Pending:
         self.slots[self.n : self.n + m] = slots
         self.z[self.n : self.n + m] = z
         self.y[self.n : self.n + m] = y_of(z)
+        self.birth[self.n : self.n + m] = birth
         self.n += m
 
     def remove(self, slot: int) -> None:
         i = int(np.flatnonzero(self.slots[: self.n] == slot)[0])
-        for a in (self.slots, self.z, self.y):
+        for name in self._FIELDS:
+            a = getattr(self, name)
             a[i : self.n - 1] = a[i + 1 : self.n]  # keep the order
         self.n -= 1
 
-    def keep(self, mask: np.ndarray) -> None:
-        k = int(np.count_nonzero(mask))
-        for a in (self.slots, self.z, self.y):
-            a[:k] = a[: self.n][mask]
-        self.n = k
+    def keep_born_from(self, cut: int) -> None:
+        """Keep only the instances born at or after ``cut`` (a suffix: no gather)."""
+        i = int(np.searchsorted(self.birth[: self.n], cut))
+        for name in self._FIELDS:
+            a = getattr(self, name)
+            a[: self.n - i] = a[i : self.n]
+        self.n -= i
 
 
 class _Rebuild:
@@ -411,8 +433,8 @@ class _Rebuild:
     (kdtree.TreeBuild units), then fill the new trees' slot ids and slot -> point maps (a unit
     per row). Removals of snapshot instances meanwhile are noted and applied at the swap."""
 
-    def __init__(self, index: NeighbourIndex, ids, births, spread: int, cut=None) -> None:
-        self.index, self.ids, self.births = index, ids, births
+    def __init__(self, index: NeighbourIndex, ids, spread: int, cut=None) -> None:
+        self.index, self.ids = index, ids
         # instances born before ``cut`` were alive at the snapshot: exactly the rows of ids
         self.cut = int(cut) if cut is not None else index.memory.next_birth
         self.removed: list[int] = []  # snapshot slots removed since
@@ -438,9 +460,7 @@ class _Rebuild:
 
     @classmethod
     def start(cls, index: NeighbourIndex, spread: int) -> _Rebuild:
-        mem = index.memory
-        ids = mem.alive_ids()
-        return cls(index, ids, mem.birth[ids], spread)
+        return cls(index, index.snapshot(), spread)
 
     @property
     def work(self) -> np.ndarray:
@@ -524,7 +544,6 @@ class _Rebuild:
             pts[self.builds[0].perm] = self.points
         return {
             "build_ids": self.ids,
-            "build_births": self.births,
             "build_points": pts,
             "build_work": self.work,
             "build_cut": self.cut,
@@ -534,8 +553,8 @@ class _Rebuild:
 
     @classmethod
     def from_state(cls, index: NeighbourIndex, s: dict, spread: int) -> _Rebuild:
-        ids, births = np.array(s["build_ids"], np.int64), np.array(s["build_births"], np.int64)
-        b = cls(index, ids, births, spread, cut=int(s["build_cut"]))
+        ids = np.array(s["build_ids"], np.int64)  # (files before 2026-12-13 also hold births)
+        b = cls(index, ids, spread, cut=int(s["build_cut"]))
         b.removed = [int(v) for v in s["build_removed"]]
         pts = np.array(s["build_points"], float).reshape(-1, index.memory.dim)
         b.points[: len(pts)] = pts
@@ -551,6 +570,17 @@ class _Rebuild:
                 b._make_trees()
                 b._finalise(int(s["build_final"]))
         return b
+
+
+@njit
+def _alive_slots(alive, high, out):
+    """out[:n] = the alive slots below ``high`` (ascending); returns n (InstanceMemory.alive_ids
+    without a fresh array)."""
+    n = 0
+    for s in range(high):  # branch-free: write always, keep if alive
+        out[n] = s
+        n += alive[s]
+    return n
 
 
 def make_index(memory: InstanceMemory, kind: str, rebuild_every: int, leafsize: int):
