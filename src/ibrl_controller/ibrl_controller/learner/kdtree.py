@@ -311,6 +311,38 @@ def heap_push(hd, hs, cnt, k, d, s):
     return cnt
 
 
+@njit(inline=True)
+def _new_stack(max_depth, d):
+    """The depth-first traversal's stack (root on it): nodes, their cells' lower bounds, and
+    per entry the cell's per-dimension offsets from q, so lb = the sum of squared offsets is a
+    lower bound on any distance inside the cell (Arya & Mount's incremental distance)."""
+    stack = np.empty(max_depth + 2, np.int64)
+    lbs = np.empty(max_depth + 2)
+    offs = np.zeros((max_depth + 2, d))
+    stack[0], lbs[0] = 0, 0.0
+    return stack, lbs, offs
+
+
+@njit(inline=True)
+def _push_children(nodes, split, q, nd, node, j, lb, stack, lbs, offs, sp):
+    """Push inner node's children (split dimension j), the near side on top; returns sp."""
+    lo = nodes[node, 3]
+    if j >= nd:  # a dimension the distance ignores: both sides, no bound gained
+        offs[sp + 1] = offs[sp]
+        stack[sp], lbs[sp] = lo + 1, lb
+        stack[sp + 1], lbs[sp + 1] = lo, lb
+        return sp + 2
+    off = q[j] - split[node]
+    near, far = (lo, lo + 1) if off < 0.0 else (lo + 1, lo)
+    old = offs[sp, j]
+    far_lb = lb - old * old + off * off  # the far cell lies beyond the split plane
+    offs[sp + 1] = offs[sp]
+    stack[sp], lbs[sp] = far, far_lb
+    offs[sp, j] = off
+    stack[sp + 1], lbs[sp + 1] = near, lb  # offs[sp + 1] = the parent's offsets
+    return sp + 2
+
+
 @njit
 def _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pend_pts, hd, hs):
     """Distances over the first nd coordinates (nd < d: a projection onto leading axes)."""
@@ -321,14 +353,7 @@ def _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pen
             cnt = heap_push(hd, hs, cnt, k, d, pend_slots[t])
     if len(pts) == 0:
         return cnt
-    # depth-first, near side first; each stack entry carries its cell's per-dimension offsets
-    # from q, so lb = sum of squared offsets is a lower bound on any distance inside the cell
-    # (Arya & Mount's incremental distance)
-    d = q.shape[0]
-    stack = np.empty(max_depth + 2, np.int64)
-    lbs = np.empty(max_depth + 2)
-    offs = np.zeros((max_depth + 2, d))
-    stack[0], lbs[0] = 0, 0.0
+    stack, lbs, offs = _new_stack(max_depth, q.shape[0])
     sp = 1
     while sp > 0:
         sp -= 1
@@ -344,22 +369,7 @@ def _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pen
                     if dd <= r2:
                         cnt = heap_push(hd, hs, cnt, k, dd, slots[p])
             continue
-        lo = nodes[node, 3]
-        if j >= nd:  # a dimension the distance ignores: both sides, no bound gained
-            offs[sp + 1] = offs[sp]
-            stack[sp], lbs[sp] = lo + 1, lb
-            stack[sp + 1], lbs[sp + 1] = lo, lb
-            sp += 2
-            continue
-        off = q[j] - split[node]
-        near, far = (lo, lo + 1) if off < 0.0 else (lo + 1, lo)
-        old = offs[sp, j]
-        far_lb = lb - old * old + off * off  # the far cell lies beyond the split plane
-        offs[sp + 1] = offs[sp]
-        stack[sp], lbs[sp] = far, far_lb
-        offs[sp, j] = off
-        stack[sp + 1], lbs[sp + 1] = near, lb  # offs[sp + 1] = the parent's offsets
-        sp += 2
+        sp = _push_children(nodes, split, q, nd, node, j, lb, stack, lbs, offs, sp)
     return cnt
 
 
@@ -376,11 +386,7 @@ def _ball(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, 
                 return n
     if len(pts) == 0:
         return n
-    d = q.shape[0]
-    stack = np.empty(max_depth + 2, np.int64)
-    lbs = np.empty(max_depth + 2)
-    offs = np.zeros((max_depth + 2, d))
-    stack[0], lbs[0] = 0, 0.0
+    stack, lbs, offs = _new_stack(max_depth, q.shape[0])
     sp = 1
     while sp > 0:
         sp -= 1
@@ -396,22 +402,7 @@ def _ball(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, 
                     if n == cap:
                         return n
             continue
-        lo = nodes[node, 3]
-        if j >= nd:
-            offs[sp + 1] = offs[sp]
-            stack[sp], lbs[sp] = lo + 1, lb
-            stack[sp + 1], lbs[sp + 1] = lo, lb
-            sp += 2
-            continue
-        off = q[j] - split[node]
-        near, far = (lo, lo + 1) if off < 0.0 else (lo + 1, lo)
-        old = offs[sp, j]
-        far_lb = lb - old * old + off * off
-        offs[sp + 1] = offs[sp]
-        stack[sp], lbs[sp] = far, far_lb
-        offs[sp, j] = off
-        stack[sp + 1], lbs[sp + 1] = near, lb
-        sp += 2
+        sp = _push_children(nodes, split, q, nd, node, j, lb, stack, lbs, offs, sp)
     return n
 
 
