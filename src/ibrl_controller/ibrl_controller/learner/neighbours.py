@@ -195,8 +195,11 @@ class NeighbourIndex:
 
     @property
     def nbytes(self) -> int:
-        """Memory held by the index: trees, snapshot ids, slot maps, a build in progress."""
-        n = self.tree_ids.nbytes + self.slot_tree_pos.nbytes + self.slot_tree_pos_y.nbytes
+        """Memory held by the index: trees, snapshot ids (both buffers), slot maps, a build
+        in progress."""
+        snaps = sum(b.nbytes for b in self._snap_bufs if b is not None)
+        n = (snaps or self.tree_ids.nbytes) + self.slot_tree_pos.nbytes
+        n += self.slot_tree_pos_y.nbytes
         n += sum(t.nbytes for t in (self.tree, self.tree_y) if t is not None)
         if self._build is not None:
             n += self._build.nbytes
