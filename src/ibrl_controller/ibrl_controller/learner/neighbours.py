@@ -67,6 +67,10 @@ def _finish(
     return ids, d2
 
 
+# a snapshot row copied (or a slot-map entry filled) counts as ROW_UNITS work units: per unit
+# it costs ~2x a partition step (a gather from the memory, fresh pages), so that its steps
+# cost about what a build step costs
+ROW_UNITS = 2.0
 # an incremental rebuild is done within BUILD_SPREAD * rebuild_every changes. A longer spread
 # means less build work per change (it sets the p99 step time: ~2,900 units per change at 50k
 # with 0.5) but a longer pending list, which every query scans (~8 ns per point); 1.0 halves
@@ -458,7 +462,8 @@ class _Rebuild:
         self.pos: list[np.ndarray] = [np.empty(cap, np.int64) for _ in range(n_trees)]
         self.pos_filled = 0  # leading entries of the maps set to -1
         self.final = 0  # rows whose slot and map entries are filled
-        total = n + TreeBuild.total_work(n, index.leafsize) * n_trees + n
+        rows = ROW_UNITS * n  # the copy phase; as much again for the finalise phase
+        total = rows + TreeBuild.total_work(n, index.leafsize) * n_trees + rows
         self.budget = -(-total // spread) if spread > 1 else np.inf  # done within spread
 
     @classmethod
@@ -531,13 +536,13 @@ class _Rebuild:
         new tree(s) can be swapped in."""
         units = self.budget if units is None else units
         if self.filled < len(self.ids) or not self.builds:
-            self._copy(min(units, len(self.ids) - self.filled))
+            self._copy(min(max(units / ROW_UNITS, 1), len(self.ids) - self.filled))
             return False
         if self.trees is None:
             if all([b.run(units) for b in self.builds]):
                 self._make_trees()
             return False
-        self._finalise(units)
+        self._finalise(max(units / ROW_UNITS, 1))
         return self.final == len(self.ids)
 
     def state_dict(self) -> dict:
