@@ -247,6 +247,26 @@ def test_missing_input_gives_the_safe_command_and_a_warning(make_node, spin_unti
     assert spin_until(lambda: controller.safe_commands >= n + 2, timeout=3)
 
 
+def test_first_state_after_a_long_idle_is_answered_by_the_learner(make_node, spin_until):
+    """The watchdog's clock starts when there is something to answer: a node idle for longer
+    than state_timeout answered a first state with the safe command when its lane geometry
+    and reward came a moment later (a lockstep simulator takes that as the step's command:
+    the demo's trial 0 then differed from the same run headless)."""
+    controller = make_node(IBRLControllerNode, parameter_overrides=_params(state_timeout=0.3))
+    feeder = Feeder(make_node, spin_until)
+    feeder.wait_connected(controller)
+    spin_until(lambda: False, timeout=0.8)  # idle: more than two state timeouts
+    msgs = feeder.messages(feeder.sim.reset())  # a trial's first step: state, lane geometry
+    feeder.pub["state"].publish(msgs["state"])
+    spin_until(lambda: False, timeout=0.15)  # the watchdog ticks (0.1 s) while the lane is late
+    feeder.pub["lane"].publish(msgs["lane"])
+    key = (msgs["state"].trial, msgs["state"].step)
+    assert spin_until(lambda: any((m.trial, m.step) == key for m in feeder.commands.messages),
+                      timeout=5)  # fmt: skip
+    assert controller.safe_commands == 0
+    assert controller.core.learner.t == 1  # the learner's step answered it
+
+
 def test_no_safe_command_while_waiting_for_nodes(make_node, spin_until):
     """wait_for_nodes holds every answer back, the watchdog's too: to a lockstep simulator a
     safe command is an answer (it drove whole trials unlearned before the recorder came)."""

@@ -109,6 +109,7 @@ class IBRLControllerNode(Node):
         self.safe_commands = 0  # published by the watchdog
         self.last_step_wall = time.monotonic()  # when the last step completed (watchdog)
         self.newest_state: tuple[int, int, object] | None = None  # trial, step, stamp
+        self.newest_state_wall = 0.0  # when the newest state (a new step, not a re-send) came
         self._state_received: tuple[tuple[int, int], int] | None = None  # key, ns (latency)
         self.latencies: deque[float] = deque(maxlen=LATENCY_WINDOW)  # [s] state -> command
         self.step_time = 0.0
@@ -146,6 +147,8 @@ class IBRLControllerNode(Node):
             self.pub_command.publish(self.last_command)  # lockstep re-send: answer again
             return
         # even a rejected state is the one a watchdog's safe command answers
+        if self.newest_state is None or self.newest_state[:2] != (msg.trial, msg.step):
+            self.newest_state_wall = time.monotonic()
         self.newest_state = (msg.trial, msg.step, msg.header.stamp)
         problem = _state_problem(msg)
         if not problem:
@@ -261,7 +264,10 @@ class IBRLControllerNode(Node):
         holds every answer back: to a lockstep simulator a safe command *is* an answer, and
         it once drove a whole trial before the recorder had subscribed (no step learned)."""
         timeout = self.node_params["state_timeout"]
-        if self.newest_state is None or time.monotonic() - self.last_step_wall <= timeout:
+        # waiting since the last step, or since the newest state came if that is later (a
+        # first state after a long idle must not be answered before its geometry arrives)
+        waiting_since = max(self.last_step_wall, self.newest_state_wall)
+        if self.newest_state is None or time.monotonic() - waiting_since <= timeout:
             return
         if not self._peers_ready():
             return
