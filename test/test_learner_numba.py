@@ -110,8 +110,8 @@ def test_prune_k_keeps_every_candidate_among_the_k_nearest():
 
 
 def test_kdtree_ball_equals_brute_force():
-    """KDTree.ball (the candidate query): every live point within r2, pending included, in
-    scan order; n = cap + 1 when there are more than cap."""
+    """KDTree.ball (the candidate query): every live point within r2, pending included,
+    nearest first; n = cap + 1 when there are more than cap."""
     rng = np.random.default_rng(4)
     pts = rng.normal(size=(600, 5))
     tree = KDTree.build(pts, 8, 4)
@@ -131,6 +131,11 @@ def test_kdtree_ball_equals_brute_force():
                 assert n == cap + 1 and len(got) == cap and set(got) <= want
             else:
                 assert n == len(want) and set(got) == want and len(got) == n
+                pend = got >= 5000
+                pz = np.where(pend[:, None], pend_pts[np.where(pend, got - 5000, 0)],
+                              pts[np.where(pend, 0, got - 1000)])  # fmt: skip
+                d2 = ((pz - q)[:, :nd] ** 2).sum(axis=1)
+                assert np.all(np.diff(d2) >= -1e-12)  # nearest first
 
 
 def test_finish_kernel_equals_numpy_finish():

@@ -130,14 +130,14 @@ class KDTree:
                     r2, pend_slots, pend_pts)  # fmt: skip
 
     def ball(self, q, cap, r2, pend_slots, pend_pts, nd=None) -> tuple[np.ndarray, int]:
-        """The live points within squared radius r2 of q, pending points included, in scan
-        order (pending first, then the tree depth-first): (slots, n). Stops at ``cap``
-        points: n == cap + 1 then means "more than cap" (the caller asks knn for the cap
-        nearest). Cheaper than knn with a large k: no heap, no sort."""
+        """The live points within squared radius r2 of q, pending points included, nearest
+        first (as knn orders them): (slots, n). Stops at ``cap`` + 1 points: n == cap + 1
+        then means "more than cap" (the caller asks knn for the cap nearest). Cheaper than
+        knn with a large k: no heap, one sort of what was found."""
         nd = len(q) if nd is None else nd
         out = np.empty(cap + 1, np.int64)
         n = _ball(self.points, self.slots, self.nodes, self.split, self.max_depth, q, nd, r2,
-                  pend_slots, pend_pts, out)  # fmt: skip
+                  pend_slots, pend_pts, out, np.empty(cap + 1))  # fmt: skip
         return out[: min(n, cap)], n
 
 
@@ -374,13 +374,56 @@ def _knn_into(pts, slots, nodes, split, max_depth, q, nd, k, r2, pend_slots, pen
 
 
 @njit
-def _ball(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, out):
-    """KDTree.ball: the same traversal as _knn_into with the bound fixed at r2."""
+def _ball(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, out, d2):
+    """KDTree.ball: the same traversal as _knn_into with the bound fixed at r2, then the
+    points found sorted by distance (stable: knn's order, ties aside)."""
+    n = _ball_scan(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, out, d2)
+    if n < len(out):
+        _sort_by_distance(out, d2, n, r2)
+    return n
+
+
+@njit(inline=True)
+def _sort_by_distance(ids, d2, n, r2):
+    """ids[:n] (and d2[:n]) in ascending d2, all in [0, r2]: a bucket sort (n buckets, then
+    insertion sort within each; ~5x faster than argsort for a few hundred), stable."""
+    if n < 2:
+        return
+    if not np.isfinite(r2) or r2 <= 0.0:
+        order = np.argsort(d2[:n], kind="mergesort")
+        ids[:n], d2[:n] = ids[:n][order], d2[:n][order]
+        return
+    start = np.zeros(n + 1, np.int64)
+    scale = n / r2
+    for i in range(n):
+        start[min(int(d2[i] * scale), n - 1) + 1] += 1
+    for b in range(n):
+        start[b + 1] += start[b]
+    fill = start[:n].copy()
+    ids2 = np.empty(n, np.int64)
+    d22 = np.empty(n)
+    for i in range(n):  # scatter by bucket, in scan order
+        b = min(int(d2[i] * scale), n - 1)
+        ids2[fill[b]], d22[fill[b]] = ids[i], d2[i]
+        fill[b] += 1
+    for i in range(1, n):  # insertion sort: buckets are short and already in bucket order
+        v, s = d22[i], ids2[i]
+        j = i - 1
+        while j >= 0 and d22[j] > v:
+            d22[j + 1], ids2[j + 1] = d22[j], ids2[j]
+            j -= 1
+        d22[j + 1], ids2[j + 1] = v, s
+    ids[:n], d2[:n] = ids2, d22
+
+
+@njit(inline=True)
+def _ball_scan(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, out, d2):
     cap = len(out)
     n = 0
     for t in range(len(pend_slots)):
-        if sqdist_n(q, pend_pts[t], nd) <= r2:
-            out[n] = pend_slots[t]
+        d = sqdist_n(q, pend_pts[t], nd)
+        if d <= r2:
+            out[n], d2[n] = pend_slots[t], d
             n += 1
             if n == cap:
                 return n
@@ -396,11 +439,13 @@ def _ball(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, 
         j = nodes[node, 2]
         if j < 0:
             for p in range(nodes[node, 0], nodes[node, 1]):
-                if slots[p] >= 0 and sqdist_n(q, pts[p], nd) <= r2:
-                    out[n] = slots[p]
-                    n += 1
-                    if n == cap:
-                        return n
+                if slots[p] >= 0:
+                    d = sqdist_n(q, pts[p], nd)
+                    if d <= r2:
+                        out[n], d2[n] = slots[p], d
+                        n += 1
+                        if n == cap:
+                            return n
             continue
         sp = _push_children(nodes, split, q, nd, node, j, lb, stack, lbs, offs, sp)
     return n

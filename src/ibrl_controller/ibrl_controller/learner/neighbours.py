@@ -332,8 +332,8 @@ class NeighbourIndex:
 
     def candidates(self, zs: np.ndarray, radius: float, cap: int) -> tuple[np.ndarray, bool]:
         """Alive instances within ``radius`` of y = zs @ projection in the projected
-        coordinates, in scan order (the ``cap`` nearest, nearest first, if more: then
-        complete is False); returns (slots, complete)."""
+        coordinates (the ``cap`` nearest if more, then complete is False), nearest first;
+        returns (slots, complete)."""
         if self.projection is None:
             raise RuntimeError("candidates need set_projection() and a rebuild")
         slots, _, py = self._pending()
