@@ -86,11 +86,15 @@ fi
 # --- 4. compile the learner's numba kernels into numba's on-disk cache -------------------
 # Without it the first process that starts a learner compiles them (30-75 s). numba notices
 # a change in a kernel's own file but not in another file's helper it calls or inlines
-# (kdtree.py's), so when any learner source changed the cached kernels are dropped first.
+# (kdtree.py's), so when any learner source changed the cached kernels are dropped first:
+# next to src/ (tests, benchmarks) and next to build/'s links (ros2 run, the ibrl CLI).
 jit_hash="$(hash_of src/ibrl_controller/ibrl_controller/learner)-$req_hash"
 if ! stamp_ok numba "$jit_hash"; then
-  find "$ROOT/src/ibrl_controller/ibrl_controller/learner" -path '*/__pycache__/*' \
-    \( -name '*.nbi' -o -name '*.nbc' \) -delete 2>/dev/null || true
+  for d in src build; do
+    [[ -d "$ROOT/$d/ibrl_controller/ibrl_controller/learner" ]] || continue
+    find "$ROOT/$d/ibrl_controller/ibrl_controller/learner" -path '*/__pycache__/*' \
+      \( -name '*.nbi' -o -name '*.nbc' \) -delete 2>/dev/null || true
+  done
   say "compiling the learner's numba kernels (first time: about 30-75 s)"
   (source "$ROOT/scripts/env.sh" >/dev/null 2>&1 && python -m ibrl_controller.learner.warmup) \
     || die "compiling the learner kernels failed (python -m ibrl_controller.learner.warmup)"
