@@ -55,9 +55,9 @@ class NaiveSearch(BeamSearch):
     tau_k by np.partition), no candidate set, no pruning; the same actions as BeamSearch."""
 
     def candidates(self, state: np.ndarray) -> Candidates:
-        c = super().candidates(state)  # for zs and la; the candidate set is then everything
-        ids = self.q.memory.alive_ids()
-        return Candidates(c.zs, c.la, ids, self.q.memory.z[ids], True, c.birth_cut, c.epoch)
+        q, (zs, la) = self.q, self.state_part(state)
+        ids = q.memory.alive_ids()  # every instance is a candidate
+        return Candidates(zs, la, ids, q.memory.z[ids], True, q.memory.next_birth, q.z_epoch)
 
     def argsup(self, state, table=None, previous=None, cand=None) -> np.ndarray:
         return self.argsup_reference(state, table, previous, cand)

@@ -81,3 +81,27 @@ def test_two_dimensional_action_box():
     act = ag.q.search.argsup(np.array([0.0]))
     assert np.allclose(act, peak, atol=[0.004, 0.1])
     assert np.all(act >= [-0.1, -3.0]) and np.all(act <= [0.1, 2.0])
+
+
+def test_textbook_step_of_the_benchmark_selects_the_same_actions():
+    """bench_learner_step's baseline (every Q evaluation over all instances, no candidate set,
+    no pruning) learns along the same trajectory as the learner: the speed-up it reports
+    compares two implementations of the same step."""
+    import argparse
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import bench_learner_step as bench
+
+    args = argparse.Namespace(k=24, beams=4, rebuild_every=64)
+    fast, naive = bench.make_learner(1500, "kdtree", args), bench.make_naive(1500, args)
+    for ag in (fast, naive):
+        bench.fill(ag, 1500, np.random.default_rng(3))
+        ag.begin_episode()
+    rng = np.random.default_rng(1)
+    s, r = rng.uniform(-0.5, 0.5, 4), 0.0
+    for _ in range(40):
+        a, b = fast.step(s, r), naive.step(s, r)
+        assert np.allclose(a, b, rtol=0, atol=1e-9)
+        s = np.clip(0.97 * s + 0.05 * rng.normal(size=4) + 0.02 * a[0], -1, 1)
+        r = -float(s @ s)
+    assert fast.q.count == naive.q.count and fast.q.size_bound.merges > 0

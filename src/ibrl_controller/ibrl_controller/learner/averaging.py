@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._jit import njit
-from .kernel import regress
+from .kernel import regress, table_value
 
 if TYPE_CHECKING:
     from .qfunction import QFunction
@@ -254,12 +254,6 @@ def _mark_dirty(slots, alive, dirty):
     return np.sort(out[:n])
 
 
-@njit(inline=True)
-def _mean_value(qtab, c):
-    """QFunction.mean_values for one slot: the mean over the value tables."""
-    return qtab[0, c] if qtab.shape[0] == 1 else 0.5 * (qtab[0, c] + qtab[1, c])
-
-
 @njit
 def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
     """score_i = |Q_i - Q^{-i}(x_i)| + (1/K) sum_j w_ji |Q_i - Q(x_j)| / (W_j - w_ji) per row
@@ -272,11 +266,11 @@ def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
     v = np.empty((m, k))
     vi = np.empty(m)
     for r in range(m):
-        vi[r] = _mean_value(qtab, slots[r])
+        vi[r] = table_value(qtab, -1, slots[r])  # the mean
         for c in range(k):
             if ids[r, c] == slots[r]:
                 ids[r, c], d2[r, c] = -1, np.inf
-            v[r, c] = _mean_value(qtab, max(ids[r, c], 0))
+            v[r, c] = table_value(qtab, -1, max(ids[r, c], 0))
     dz = z.shape[1]
     out = np.empty(m)
     loc = np.empty(k + 1, np.int64)

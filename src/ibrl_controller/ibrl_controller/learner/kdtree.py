@@ -2,13 +2,13 @@
 
 The tree splits a node at the median of a small strided sample along the sample's widest
 dimension (among the first ``split_dims``), down to ``leafsize`` points per leaf. Building is
-a resumable state machine whose unit of work is one point scanned by a partition pass (or
-one node taken off the queue):
-``TreeBuild.run(units)`` does exactly that many units, so a rebuild can be spread over many
-control steps with a bounded cost per step (neighbours.py), and the tree after W units is the
-same however the units were sliced (deterministic; a checkpoint re-runs W units). Queries are
-exact: the k nearest live points within a radius (bounded max-heap, split-plane pruning),
-merged with a brute-force scan of the points added since the snapshot ("pending").
+a resumable state machine whose unit of work is one point scanned by a partition pass or one
+node taken off the queue: ``TreeBuild.run(units)`` does exactly that many units, so a rebuild
+can be spread over many control steps with a bounded cost per step (neighbours.py), and the
+tree after W units is the same however the units were sliced (deterministic; a checkpoint
+re-runs W units). Queries are exact: the k nearest live points within a radius (bounded
+max-heap, split-plane pruning), or all of them (ball, sorted by distance), merged with a
+brute-force scan of the points added since the snapshot ("pending").
 """
 
 from __future__ import annotations

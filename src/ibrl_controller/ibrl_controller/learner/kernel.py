@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._jit import njit
+
 
 def regress(
     d2: np.ndarray, values: np.ndarray, q0: float, w0: float
@@ -44,3 +46,20 @@ def grad_sigma(p: np.ndarray, values: np.ndarray, q: float, du: np.ndarray) -> n
     vals = np.where(p > 0.0, values, 0.0)
     coef = p * (vals - q)
     return -np.einsum("k,ki,kj->ij", coef, du, du)
+
+
+@njit(inline=True)
+def table_value(qtab, code, s):
+    """Q_s from value table ``code`` (>= 0), the mean of the tables (-1) or their min (-2)
+    (QFunction.values_of, compiled)."""
+    if code >= 0:
+        return qtab[code, s]
+    if code == -1:
+        v = 0.0
+        for t in range(qtab.shape[0]):
+            v += qtab[t, s]
+        return v / qtab.shape[0]
+    v = qtab[0, s]
+    for t in range(1, qtab.shape[0]):
+        v = min(v, qtab[t, s])
+    return v

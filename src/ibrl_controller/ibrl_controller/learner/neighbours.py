@@ -279,12 +279,12 @@ class NeighbourIndex:
             self.slot_tree_pos_y = np.full(cap, -1, np.int64)
         # snapshot rows removed since the snapshot (slot dead, or reused): tombstones (each
         # removed once: a reused slot's new instance is born after the cut, never noted)
-        rem = np.sort(np.array(b.removed, np.int64))  # sorted: in-order access to the maps
+        rem = np.array(b.removed, np.int64)
         for t, p in ((tree, self.slot_tree_pos), (tree_y, self.slot_tree_pos_y)):
             if t is not None and len(rem):
                 at = p[rem]
                 hit = at >= 0
-                t.slots[np.sort(at[hit])] = -1
+                t.slots[at[hit]] = -1
                 p[rem[hit]] = -1
         self.n_dead = len(b.removed)
         # pending keeps the instances born after the snapshot
@@ -436,9 +436,10 @@ class _Pending:
 
 class _Rebuild:
     """A snapshot being indexed, advanced a fixed budget of work units per change, in three
-    phases: copy the snapshot rows from memory (a unit per row), build the tree(s)
-    (kdtree.TreeBuild units), then fill the new trees' slot ids and slot -> point maps (a unit
-    per row). Removals of snapshot instances meanwhile are noted and applied at the swap."""
+    phases: copy the snapshot rows from memory (ROW_UNITS per row), build the tree(s)
+    (kdtree.TreeBuild units), then fill the new trees' slot ids and slot -> point maps
+    (ROW_UNITS per row). Removals of snapshot instances meanwhile are noted and applied at
+    the swap."""
 
     def __init__(self, index: NeighbourIndex, ids, spread: int, cut=None) -> None:
         self.index, self.ids = index, ids

@@ -74,12 +74,16 @@ class BeamSearch:
         return self._cache
 
     # ---------------------------------------------------------------- candidates
-    def candidates(self, state: np.ndarray) -> Candidates:
-        q, cfg = self.q, self.q.cfg
-        ds = q.state_dim
+    def state_part(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(zs, la): z(s, a) = zs + la @ unit(a) for this state."""
+        q, ds = self.q, self.q.state_dim
         u_s = (state - q.scaler.offset[:ds]) / q.scaler.scale[:ds]
         la, z_centre = self._action_part()
-        zs = q.metric.L[:, :ds] @ u_s + z_centre
+        return q.metric.L[:, :ds] @ u_s + z_centre, la
+
+    def candidates(self, state: np.ndarray) -> Candidates:
+        q, cfg = self.q, self.q.cfg
+        zs, la = self.state_part(state)
         ids, complete = q.index.candidates(zs, cfg.tau_k, cfg.candidate_cap)
         zc = q.memory.z[ids]
         if not complete:
@@ -484,15 +488,8 @@ def _argsup_kernel(
                 quads[f] = _quad(trials[f], m, uams[f])
                 n_in[f] = 0
             for t in range(n_sub):
-                c = sub[t]
                 for f in range(nf):
-                    d = trials[f, 0] * b2[0, c]
-                    for i in range(1, da):
-                        d += trials[f, i] * b2[i, c]
-                    d = d + rel_a[c] + quads[f]
-                    if d <= tau2 and d <= ub:
-                        sel[f, n_in[f]], win[f, n_in[f]] = d, c
-                        n_in[f] += 1
+                    _keep(f, sub[t], trials, rel_a, b2, quads, tau2, ub, sel, win, n_in)
             best_q = -np.inf
             best_f = 0
             for f in range(nf):
@@ -528,9 +525,9 @@ def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, tmp, dmin):
     interval it is at most its larger endpoint value and at least its value at the clipped
     vertex. With U the k-th smallest of those maxima, every action of the interval has k
     candidates at d2 <= U, so a candidate whose minimum exceeds min(U, tau_k^2) is never
-    used: the line search gives exactly the same result on the rest (slack 1e-9: rounding
-    never drops a used one). vert: each candidate's vertex -B_c / M. Returns (count, U with
-    the slack): at every action of the interval only candidates at d2 <= U can be used."""
+    used: every evaluation in the interval gives exactly the same result on the rest (slack
+    1e-9: rounding never drops a used one). vert: each candidate's vertex -B_c / M. Returns
+    (count, U with the slack): in the interval only candidates at d2 <= U can be used."""
     wid = 1e-9 * (1.0 + abs(a_lo) + abs(a_hi))
     a_lo, a_hi = a_lo - wid, a_hi + wid
     for t in range(n_sub):

@@ -16,7 +16,7 @@ from ._jit import njit
 from .averaging import SizeBound
 from .config import LearnerConfig
 from .instances import InstanceMemory
-from .kernel import regress
+from .kernel import regress, table_value
 from .metric import InputScaler, Metric
 from .neighbours import make_index
 from .schedules import per_instance_alpha
@@ -473,18 +473,7 @@ def _value_kernel(ids, d2, qtab, code, q0, w0):
             continue
         w = np.exp(-d2[c])
         if w > 0.0:
-            s = ids[c]
-            if code >= 0:
-                v = qtab[code, s]
-            elif code == -1:
-                v = 0.0
-                for t in range(qtab.shape[0]):
-                    v += qtab[t, s]
-                v /= qtab.shape[0]
-            else:
-                v = qtab[0, s]
-                for t in range(1, qtab.shape[0]):
-                    v = min(v, qtab[t, s])
+            v = table_value(qtab, code, ids[c])
             total += w
             acc += w * v
     if total <= 0.0:
