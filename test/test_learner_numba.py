@@ -14,7 +14,7 @@ import pytest
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.averaging import _mark_dirty
-from ibrl_controller.learner.kdtree import KDTree, TreeBuild
+from ibrl_controller.learner.kdtree import KDTree, TreeBuild, kth_smallest, select
 from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish
 from ibrl_controller.learner.policy import _finish_at_kernel, _prune_k
 
@@ -79,6 +79,24 @@ def test_argsup_kernel_matches_reference_on_crowded_candidates():
     assert crowded >= 25  # the case this test is about
 
 
+def test_kth_smallest_equals_the_sorted_value_and_leaves_its_input():
+    """kdtree.kth_smallest (the beam search's k-th nearest cut) against a sort and against
+    quickselect: rows in any order (random, sorted, reversed), ties, every kth."""
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        n = int(rng.integers(1, 80))
+        a = rng.uniform(0, 4, n)
+        if rng.random() < 0.3:
+            a = np.round(a, 1)  # ties
+        a = (np.sort(a), np.sort(a)[::-1].copy(), a)[int(rng.integers(3))]
+        row = np.concatenate([a, rng.uniform(-5, 10, 3)])  # values past n are not read
+        before = row.copy()
+        for kth in {0, n - 1, int(rng.integers(n))}:
+            got = kth_smallest(row, n, kth, np.empty(n))
+            assert got == np.sort(a)[kth] == select(a.copy(), n, kth)
+            assert np.array_equal(row, before)
+
+
 def test_prune_k_keeps_every_candidate_among_the_k_nearest():
     """_prune_k's bound: at any action of the interval, every candidate among the k nearest
     within tau_k (ties at the k-th included) survives the pruning."""
@@ -95,7 +113,8 @@ def test_prune_k_keeps_every_candidate_among_the_k_nearest():
         a_hi = min(a_lo + rng.uniform(0.0, 0.3), 1.0)
         sub, vert = np.arange(nc), -b2[0] / (2.0 * m00)
         n, ub = _prune_k(
-            sub, nc, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, np.empty(nc), np.empty(nc)
+            sub, nc, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, np.empty(nc), np.empty(nc),
+            np.empty(k),
         )
         kept = set(sub[:n].tolist())
         assert list(sub[:n]) == sorted(kept)  # the order is kept

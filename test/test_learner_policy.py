@@ -105,3 +105,17 @@ def test_textbook_step_of_the_benchmark_selects_the_same_actions():
         s = np.clip(0.97 * s + 0.05 * rng.normal(size=4) + 0.02 * a[0], -1, 1)
         r = -float(s @ s)
     assert fast.q.count == naive.q.count and fast.q.size_bound.merges > 0
+
+
+def test_benchmark_replays_take_the_same_actions():
+    """bench_learner_step times the per-step minimum over replays of one seeded run: that is
+    only the step's own cost if every replay takes exactly the same steps (it checks)."""
+    import argparse
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import bench_learner_step as bench
+
+    args = argparse.Namespace(k=24, beams=4, rebuild_every=16, replays=2, steps=40, warmup=5)
+    times, step_min, ag, rebuilds = bench.replayed(600, args)
+    assert times.shape == (2, 40) and np.array_equal(step_min, times.min(axis=0))
+    assert ag.q.size_bound.merges > 0 and rebuilds > 0  # the bound and the index at work

@@ -265,6 +265,50 @@ def select(a, n, kth):
 
 
 @njit(inline=True)
+def kth_smallest(a, n, kth, h):
+    """The kth smallest (0-based) of a[:n] without reordering a: the root of a heap of the
+    n - kth largest values (scanned from the end), or of the kth + 1 smallest (from the
+    start), whichever is smaller; h: scratch for it. The same value as select, at ~1/2 of
+    its cost on the beam search's short rows (a few dozen values, nearly sorted: the
+    candidates come nearest first, so few values enter the heap after it is full)."""
+    m = n - kth
+    sign = 1.0  # a min-heap of the m largest: its root is the answer
+    if m > kth + 1:  # a max-heap (negated) of the kth + 1 smallest instead
+        m, sign = kth + 1, -1.0
+    start, stop, step = (n - 1, -1, -1) if sign > 0.0 else (0, n, 1)
+    t = start
+    for i in range(m):
+        h[i] = sign * a[t]
+        t += step
+    for i in range(m // 2 - 1, -1, -1):
+        _sift_down(h, m, i)
+    while t != stop:
+        v = sign * a[t]
+        if v > h[0]:
+            h[0] = v
+            _sift_down(h, m, 0)
+        t += step
+    return sign * h[0]
+
+
+@njit(inline=True)
+def _sift_down(h, m, i):
+    """Restore the min-heap h[:m] below position i."""
+    v = h[i]
+    while True:
+        c = 2 * i + 1
+        if c >= m:
+            break
+        if c + 1 < m and h[c + 1] < h[c]:
+            c += 1
+        if h[c] >= v:
+            break
+        h[i] = h[c]
+        i = c
+    h[i] = v
+
+
+@njit(inline=True)
 def sqdist(a, b):
     """|a - b|^2, summed in coordinate order (every exact distance in the learner)."""
     return sqdist_n(a, b, a.shape[0])
@@ -420,13 +464,12 @@ def _sort_by_distance(ids, d2, n, r2):
 def _ball_scan(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_pts, out, d2):
     cap = len(out)
     n = 0
-    for t in range(len(pend_slots)):
+    for t in range(len(pend_slots)):  # branch-free: write always (n < cap), keep if within
         d = sqdist_n(q, pend_pts[t], nd)
-        if d <= r2:
-            out[n], d2[n] = pend_slots[t], d
-            n += 1
-            if n == cap:
-                return n
+        out[n], d2[n] = pend_slots[t], d
+        n += d <= r2
+        if n == cap:
+            return n
     if len(pts) == 0:
         return n
     stack, lbs, offs = _new_stack(max_depth, q.shape[0])
@@ -438,14 +481,12 @@ def _ball_scan(pts, slots, nodes, split, max_depth, q, nd, r2, pend_slots, pend_
             continue
         j = nodes[node, 2]
         if j < 0:
-            for p in range(nodes[node, 0], nodes[node, 1]):
-                if slots[p] >= 0:
-                    d = sqdist_n(q, pts[p], nd)
-                    if d <= r2:
-                        out[n], d2[n] = slots[p], d
-                        n += 1
-                        if n == cap:
-                            return n
+            for p in range(nodes[node, 0], nodes[node, 1]):  # branch-free, as above
+                d = sqdist_n(q, pts[p], nd)
+                out[n], d2[n] = slots[p], d
+                n += (d <= r2) & (slots[p] >= 0)  # tombstones (slot -1) never kept
+                if n == cap:
+                    return n
             continue
         sp = _push_children(nodes, split, q, nd, node, j, lb, stack, lbs, offs, sp)
     return n

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._jit import njit
-from .kdtree import heap_push, select, sorted_out, sqdist
+from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
 
 if TYPE_CHECKING:
     from .qfunction import QFunction
@@ -290,8 +290,7 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
     da = b2.shape[0]
     cut = np.inf
     if n_in > k:  # the k nearest only (ties at the k-th included, as np.partition)
-        tmp[:n_in] = sel[:n_in]
-        cut = select(tmp, n_in, k - 1)
+        cut = kth_smallest(sel, n_in, k - 1, tmp)
     s0 = 0.0
     s1 = 0.0
     for i in range(da):
@@ -355,7 +354,8 @@ def _argsup_kernel(
     n_in = np.zeros(rows, np.int64)
     quads = np.empty(rows)
     uams = np.empty((rows, da))
-    tmp = np.empty(nc)
+    tmp = np.empty(nc)  # scratch: the k-th smallest's heap, _prune_k's maxima
+    heap = np.empty(max(k, 1))  # _prune_k's k-th smallest
     dmin = np.empty(nc)
     sub = np.empty(nc, np.int64)
     sums = np.empty((2, da))
@@ -402,14 +402,13 @@ def _argsup_kernel(
             r1 = 0 if r0 == 0 else min(r0 + SCREEN_BLOCK, ng) - 1  # rows r0..r1
             a_lo, a_hi = pts[r0, 0], pts[min(r1 + 1, ng - 1) if r0 > 0 else 0, 0]
             n_sub = 0
-            for c in range(nc):
-                if lo[c] <= a_hi and hi[c] >= a_lo:
-                    sub[n_sub] = c
-                    n_sub += 1
+            for c in range(nc):  # branch-free: write always, keep if the intervals meet
+                sub[n_sub] = c
+                n_sub += (lo[c] <= a_hi) & (hi[c] >= a_lo)
             ub = np.inf
             if n_sub > k and m[0, 0] > 0.0:
                 n_sub, ub = _prune_k(
-                    sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin
+                    sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin, heap
                 )
             for t in range(n_sub):
                 for r in range(r0, r1 + 1):
@@ -462,13 +461,13 @@ def _argsup_kernel(
                     n_sub, ub = blk_n[j], blk_ub[j]
                     sub[:n_sub] = blk_ids[j, :n_sub]
                 else:
-                    for c in range(nc):
-                        if lo[c] <= a_hi and hi[c] >= a_lo:
-                            sub[n_sub] = c
-                            n_sub += 1
+                    for c in range(nc):  # branch-free, as in the screening
+                        sub[n_sub] = c
+                        n_sub += (lo[c] <= a_hi) & (hi[c] >= a_lo)
                 if n_sub > k and m[0, 0] > 0.0:
                     n_sub, ub = _prune_k(
-                        sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin
+                        sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin,
+                        heap,
                     )
             else:
                 quad = 0.0
@@ -518,7 +517,7 @@ def _argsup_kernel(
 
 
 @njit
-def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, tmp, dmin):
+def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, tmp, dmin, heap):
     """Drop from sub[:n_sub] (n_sub > k) the candidates that cannot be among the k nearest
     (or within tau_k) at any action in [a_lo, a_hi] (one action dimension); returns the new
     count, the order kept. d2_c(a) = A_c + 2 B_c a + M a^2 is convex in a, so over the
@@ -537,26 +536,27 @@ def _prune_k(sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, tmp, dmin):
         v = min(max(vert[c], a_lo), a_hi)
         tmp[t] = max(f_lo, f_hi)
         dmin[t] = v * b2[0, c] + rel_a[c] + m00 * v * v
-    u = select(tmp, n_sub, k - 1)
+    u = kth_smallest(tmp, n_sub, k - 1, heap)
     ub = u + 1e-9 * (1.0 + abs(u))
     bound = min(tau2, u)
     bound += 1e-9 * (1.0 + abs(bound))
     n = 0
-    for t in range(n_sub):
-        if dmin[t] <= bound:
-            sub[n] = sub[t]
-            n += 1
+    for t in range(n_sub):  # branch-free: write always, keep if it can be used
+        sub[n] = sub[t]
+        n += dmin[t] <= bound
     return n, ub
 
 
 @njit(inline=True)
 def _keep(r, c, pts, rel_a, b2, quads, tau2, ub, sel, win, n_in):
     """Append candidate c to action r's row if d2_c(pts[r]) <= tau2 and <= ub (_prune_k's
-    bound: beyond it c is not among the k nearest)."""
+    bound: beyond it c is not among the k nearest). Branch-free (whether a candidate is kept
+    is unpredictable; a mispredicted branch costs more than the write): the entry is always
+    written and the count grows only if kept; a row has room for every candidate."""
     d = _d2(pts[r], c, rel_a, b2, quads[r])
-    if d <= tau2 and d <= ub:
-        sel[r, n_in[r]], win[r, n_in[r]] = d, c
-        n_in[r] += 1
+    i = n_in[r]
+    sel[r, i], win[r, i] = d, c
+    n_in[r] = i + ((d <= tau2) & (d <= ub))
 
 
 @njit

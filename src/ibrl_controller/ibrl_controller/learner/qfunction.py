@@ -7,6 +7,7 @@ notification. Raw inputs x = [state, action] in the environment's units.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -36,7 +37,7 @@ def check_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray:
         raise ValueError(
             f"{name}: expected shape (..., {', '.join(map(str, shape_tail))}), got {arr.shape}"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains non-finite values (NaN or inf)")
     return arr
 
@@ -46,7 +47,7 @@ def check_scalar(name: str, value) -> float:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: not a number ({value!r})") from None
-    if not np.isfinite(v):
+    if not math.isfinite(v):
         raise ValueError(f"{name}: must be finite, got {v}")
     return v
 
