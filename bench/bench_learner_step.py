@@ -202,8 +202,10 @@ def main() -> None:
     )
     print(hdr)
     print("-" * len(hdr))
+    notes = []
     for n in args.sizes:
         runs, t, ag, rebuilds = replayed(n, args)
+        notes.append(f"{n:>7} | {replay_agreement(runs)}")
         cand = ag.q.search.last_candidates
         bpi = memory_per_instance(ag)
         bf = make_learner(n, "brute", args)
@@ -224,6 +226,25 @@ def main() -> None:
             f"{bpi:>6.0f} | {cand:>5} {rebuilds:>8}",
             flush=True,
         )
+    if args.replays > 1:
+        print("replays: how far the slowest steps are the step's own cost (see replayed)")
+        print("\n".join(notes))
+
+
+def replay_agreement(runs: np.ndarray) -> str:
+    """How much the replays' slow steps agree: the slowest 1 % of each replay shared with
+    the first replay's, the per-step correlation with it, and the p99 of the per-step
+    median (between the per-step minimum and a single run)."""
+    k = max(len(runs[0]) // 100, 1)
+    slow = [set(np.argsort(r)[-k:].tolist()) for r in runs]
+    shared = [len(slow[0] & s) for s in slow[1:]]
+    corr = [np.corrcoef(runs[0], r)[0, 1] for r in runs[1:]]
+    p99_med = np.percentile(np.median(runs, axis=0), 99) * 1e3
+    return (
+        f"slowest 1 % shared with replay 1: {', '.join(f'{v}/{k}' for v in shared)}; "
+        f"per-step correlation {', '.join(f'{c:.2f}' for c in corr)}; "
+        f"p99 of the per-step median {p99_med:.3f} ms"
+    )
 
 
 if __name__ == "__main__":

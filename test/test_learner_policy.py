@@ -119,3 +119,4 @@ def test_benchmark_replays_take_the_same_actions():
     times, step_min, ag, rebuilds = bench.replayed(600, args)
     assert times.shape == (2, 40) and np.array_equal(step_min, times.min(axis=0))
     assert ag.q.size_bound.merges > 0 and rebuilds > 0  # the bound and the index at work
+    assert "shared with replay 1" in bench.replay_agreement(times)
