@@ -303,16 +303,16 @@ def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
                 for j in range(dz):
                     acc += z[loc[a], j] * z[loc[a], j]
             sq[a] = acc
-        for a in range(k + 1):
-            for b in range(k + 1):
+        for a in range(k + 1):  # w is symmetric (dd is, to the bit): the upper half, mirrored
+            for b in range(a, k + 1):
                 if loc[a] < 0 or loc[b] < 0:
-                    w[a, b] = 0.0
+                    w[a, b] = w[b, a] = 0.0
                     continue
                 dot = 0.0
                 for j in range(dz):
                     dot += z[loc[a], j] * z[loc[b], j]
                 dd = sq[a] + sq[b] - 2.0 * dot
-                w[a, b] = np.exp(-max(dd, 0.0)) if dd <= tau2 else 0.0
+                w[a, b] = w[b, a] = np.exp(-max(dd, 0.0)) if dd <= tau2 else 0.0
         term2 = 0.0
         kcount = 0
         for a in range(1, k + 1):
