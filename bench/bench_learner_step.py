@@ -58,7 +58,7 @@ class NaiveSearch(BeamSearch):
     def candidates(self, state: np.ndarray) -> Candidates:
         q, (zs, la) = self.q, self.state_part(state)
         ids = q.memory.alive_ids()  # every instance is a candidate
-        return Candidates(zs, la, ids, q.memory.z[ids], True, q.memory.next_birth, q.z_epoch)
+        return Candidates(zs, la, ids, True, q.memory.next_birth, q.z_epoch)
 
     def argsup(self, state, table=None, previous=None, cand=None) -> np.ndarray:
         return self.argsup_reference(state, table, previous, cand)

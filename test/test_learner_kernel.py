@@ -59,7 +59,7 @@ def test_action_gradient_matches_finite_differences():
     ag.q.add_instances(x, np.sin(3 * x[:, 2]) + x[:, 0])
     s = np.array([0.1, -0.2])
     cand = ag.q.search.candidates(s)
-    ev = _BeamEvaluator(cand, ag.q.values_of(cand.ids), ag.cfg)
+    ev = _BeamEvaluator(cand, ag.q.memory.z[cand.ids], ag.q.values_of(cand.ids), ag.cfg)
     ua = np.array([[-0.5], [0.13], [0.7]])
     q, g = ev(ua)
     # Q from the evaluator equals the exact prediction
@@ -81,7 +81,7 @@ def test_action_gradient_2d_actions():
     ag.q.add_instances(x, np.cos(2 * x[:, 2]) * x[:, 3])
     s = np.array([0.3, 0.1])
     cand = ag.q.search.candidates(s)
-    ev = _BeamEvaluator(cand, ag.q.values_of(cand.ids), ag.cfg)
+    ev = _BeamEvaluator(cand, ag.q.memory.z[cand.ids], ag.q.values_of(cand.ids), ag.cfg)
     ua = np.array([[0.2, -0.4]])
     _, g = ev(ua)
     eps = 1e-6

@@ -71,7 +71,8 @@ def test_argsup_kernel_matches_reference_on_crowded_candidates():
         s = rng.normal(0.0, 0.05, 2)
         cand = ag.q.search.candidates(s)
         z0 = cand.zs + cand.la[:, 0] * 0.0  # the centre action
-        crowded += np.sum(((z0 - cand.zc) ** 2).sum(axis=1) <= cfg.tau_k**2) > 4 * cfg.k_neighbours
+        zc = ag.q.memory.z[cand.ids]
+        crowded += np.sum(((z0 - zc) ** 2).sum(axis=1) <= cfg.tau_k**2) > 4 * cfg.k_neighbours
         a = ag.q.search.argsup(s, None, None, cand)
         r = ag.q.search.argsup_reference(s, None, None, cand)
         qa, qr = ag.q.predict(np.array([[*s, *a], [*s, *r]]))

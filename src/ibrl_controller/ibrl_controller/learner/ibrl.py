@@ -17,6 +17,7 @@ estimate amplifies (calibration failure mode 2). Acting greedily uses the mean o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -185,7 +186,8 @@ class IBRLLearner:
             else:
                 ids, d2 = q.index.query(q.to_z(prev.x[None]), cfg.k_neighbours, cfg.tau_k)
             ids, d2 = ids[0], d2[0]
-        err, _ = q.td_update_at(prev.x, ids, d2, target, self.alpha, prev.table, learn_metric=True)
+        # q.alpha: this step's alpha(t), set by step()
+        err, _ = q.td_update_at(prev.x, ids, d2, target, q.alpha, prev.table, learn_metric=True)
         if cfg.trace_lambda > 0.0 and len(self._trace_ids):
             self._trace_step(err, prev.table)
         st = self.stats
@@ -194,7 +196,7 @@ class IBRLLearner:
         st.mean_abs_td_error += 0.01 * (abs(err) - st.mean_abs_td_error)
         # (7) store only where no instance lies within tau_d, and (optionally) where the
         # example could not be predicted within store_error_threshold (Section 1.3)
-        far = not np.isfinite(d2[0]) or d2[0] > cfg.tau_d**2
+        far = not math.isfinite(d2[0]) or d2[0] > cfg.tau_d**2
         if far and (cfg.store_error_threshold == 0.0 or abs(err) > cfg.store_error_threshold):
             # prev.x and target are finite (checked inputs): store without re-validating
             q._store(prev.x[None], np.full((q.n_tables, 1), target), np.zeros(1), self.t, True)

@@ -23,6 +23,7 @@ import numpy as np
 
 from ._jit import njit
 from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
+from .kernel import table_value
 
 if TYPE_CHECKING:
     from .qfunction import QFunction
@@ -34,11 +35,10 @@ class Candidates:
 
     zs: np.ndarray  # z of (s, centre action): z(s, a) = zs + la @ unit(a)
     la: np.ndarray  # (d, action_dim) action columns of L, per unit action
-    ids: np.ndarray  # candidate slots
-    zc: np.ndarray  # their z
+    ids: np.ndarray  # candidate slots (their z: q.memory.z[ids], unchanged within the step)
     complete: bool  # False if capped (then exact neighbours need an index query)
     birth_cut: int = 0  # memory.next_birth when collected: instances born later are not in ids
-    epoch: int = 0  # q.z_epoch when collected (a re-index invalidates zs, zc)
+    epoch: int = 0  # q.z_epoch when collected (a re-index invalidates zs and the z)
 
 
 class BeamSearch:
@@ -85,11 +85,10 @@ class BeamSearch:
         q, cfg = self.q, self.q.cfg
         zs, la = self.state_part(state)
         ids, complete = q.index.candidates(zs, cfg.tau_k, cfg.candidate_cap)
-        zc = q.memory.z[ids]
         if not complete:
             self.capped += 1
         self.last_candidates = len(ids)
-        return Candidates(zs, la, ids, zc, complete, q.memory.next_birth, q.z_epoch)
+        return Candidates(zs, la, ids, complete, q.memory.next_birth, q.z_epoch)
 
     def neighbours_at(self, cand: Candidates, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours (ids (1, k), d2 (1, k)) of (s, action), from the candidates."""
@@ -148,11 +147,11 @@ class BeamSearch:
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:  # empty neighbourhood: Q = Q0 everywhere, a tie
             return self.from_unit(pref)
-        values = self.q.values_of(cand.ids, table)
+        q = self.q
         ua = _argsup_kernel(
-            cand.zs - cand.zc, cand.la, values, self.grid, pref, cfg.n_beams, cfg.beam_iters,
-            cfg.beam_resolution, cfg.tie_tolerance, cfg.tau_k**2, cfg.k_neighbours,
-            cfg.prior_weight, cfg.prior_q, self.h0, _FRACTIONS,
+            cand.zs, q.memory.z, cand.ids, q.memory.q, q.table_code(table), cand.la, self.grid,
+            pref, cfg.n_beams, cfg.beam_iters, cfg.beam_resolution, cfg.tie_tolerance,
+            cfg.tau_k**2, cfg.k_neighbours, cfg.prior_weight, cfg.prior_q, self.h0, _FRACTIONS,
         )  # fmt: skip
         return self.from_unit(ua)
 
@@ -162,7 +161,7 @@ class BeamSearch:
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:
             return self.from_unit(pref)
-        ev = _BeamEvaluator(cand, self.q.values_of(cand.ids, table), cfg)
+        ev = _BeamEvaluator(cand, self.q.memory.z[cand.ids], self.q.values_of(cand.ids, table), cfg)
         grid = np.vstack([pref[None], self.grid])
         qg, gg = ev(grid)
         keep = np.concatenate([[0], 1 + np.argsort(-qg[1:], kind="stable")[: cfg.n_beams]])
@@ -204,8 +203,8 @@ class _BeamEvaluator:
 
     so one (rows x C) @ (C x (2 + 2 da)) product gives Q and the gradient for every row."""
 
-    def __init__(self, cand: Candidates, values: np.ndarray, cfg) -> None:
-        rel = cand.zs - cand.zc
+    def __init__(self, cand: Candidates, zc: np.ndarray, values: np.ndarray, cfg) -> None:
+        rel = cand.zs - zc  # zc: the candidates' z
         self.a = np.einsum("cd,cd->c", rel, rel)
         b = rel @ cand.la  # (C, da)
         self.b2 = (2.0 * b).T.copy()  # (da, C)
@@ -320,24 +319,30 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
 
 @njit
 def _argsup_kernel(
-    rel, la, vals, grid, pref, n_beams, beam_iters, resolution, tie_tol, tau2, k, w0, q0, h0,
-    fractions,
+    zs, z, ids, qtab, code, la, grid, pref, n_beams, beam_iters, resolution, tie_tol, tau2, k,
+    w0, q0, h0, fractions,
 ):  # fmt: skip
     """Beam-search argsup over one state's candidate matrix (BeamSearch.argsup_reference):
     screen pref + grid, refine the n_beams best by normalised-gradient line searches
-    (step fractions), ties to the beam nearest pref. rel = zs - z_c (C, d). Unit action.
+    (step fractions), ties to the beam nearest pref. Candidates: slots ``ids`` (their z from
+    the memory's z, values from table ``code`` of qtab as QFunction.table_code); rel_c = zs -
+    z_c. Unit action.
 
     Each batch of actions (the screened ones; one line search's trials) is evaluated in one
     pass over the candidates that can reach it: the d2 of every (action, candidate) pair
     within tau_k goes to the action's row of (sel, win), in ascending candidate order, then
     _beam_q finishes each row (the k nearest, the weights, Q and dQ/da)."""
-    nc, dz = rel.shape
+    nc, dz = len(ids), len(zs)
     da = la.shape[1]
+    rel = np.empty((nc, dz))
+    vals = np.empty(nc)
     rel_a = np.empty(nc)
     b2 = np.empty((da, nc))
     for c in range(nc):
+        vals[c] = table_value(qtab, code, ids[c])
         acc = 0.0
         for j in range(dz):
+            rel[c, j] = zs[j] - z[ids[c], j]
             acc += rel[c, j] * rel[c, j]
         rel_a[c] = acc
         for i in range(da):

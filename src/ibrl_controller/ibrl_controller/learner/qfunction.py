@@ -163,6 +163,11 @@ class QFunction:
             return 0.5 * (q[0, ids] + q[1, ids])
         return np.minimum(q[0, ids], q[1, ids])  # "min"
 
+    def table_code(self, table: int | str | None) -> int:
+        """values_of's ``table`` for the compiled kernels (kernel.table_value): an index, the
+        mean (-1) or the min (-2) of the tables; 0 when there is one table."""
+        return int(_TABLE_CODE.get(table, table)) if self.n_tables > 1 else 0
+
     def mean_values(self, ids: np.ndarray) -> np.ndarray:
         return self.values_of(ids, None)
 
@@ -172,11 +177,10 @@ class QFunction:
     def value_at(self, ids: np.ndarray, d2: np.ndarray, table=None) -> float:
         """Q of one query from its neighbour row (ids, d2), as regress_at(...)[0][0], compiled
         (the per-step bootstrap value; no temporary arrays)."""
-        code = _TABLE_CODE.get(table, table) if self.n_tables > 1 else 0
         return _value_kernel(
             np.ascontiguousarray(ids, np.int64).reshape(-1),
             np.ascontiguousarray(d2, np.float64).reshape(-1),
-            self.memory.q, int(code), self.cfg.prior_q, self.cfg.prior_weight,
+            self.memory.q, self.table_code(table), self.cfg.prior_q, self.cfg.prior_weight,
         )  # fmt: skip
 
     def predict(self, x, table: int | str | None = None) -> np.ndarray:
@@ -460,7 +464,7 @@ class QFunction:
 
 # ---------------------------------------------------------------- compiled kernels (numba)
 
-_TABLE_CODE = {None: -1, "min": -2}  # value_at's table argument: an index, mean (-1), min (-2)
+_TABLE_CODE = {None: -1, "min": -2}  # table_code: an index, mean (-1), min (-2)
 
 
 @njit
