@@ -398,6 +398,7 @@ def spin_main(
     for signum in (signal.SIGINT, signal.SIGTERM):
         signal.signal(signum, lambda number, _frame: stop.append(number))
     nodes: list[Node] = []
+    executor = None
     try:
         made = make_node(args) if add_arguments is not None else make_node()
         nodes = made if isinstance(made, list) else [made]
@@ -419,6 +420,12 @@ def spin_main(
     finally:
         if on_exit is not None and nodes:
             on_exit(nodes)
+        if executor is not None:  # detach before destroying: a node destroyed while still
+            # attached to an executor can deadlock its teardown (rclcpp#272; seen once here:
+            # a simulator that never exited after SIGTERM)
+            for node in nodes:
+                executor.remove_node(node)
+            executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
