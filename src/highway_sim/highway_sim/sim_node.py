@@ -25,6 +25,7 @@ node at start with a message naming it (exit status 2).
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import signal
 import sys
@@ -428,6 +429,10 @@ def spin_main(
             executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):
             node.destroy_node()
+        # a node whose constructor raised (a bad parameter) is unreachable but not yet freed
+        # (its callbacks make cycles): free it while the context is valid, not at exit after
+        # shutdown, where it could crash (a bad-parameter exit seen once with SIGSEGV, not 2)
+        gc.collect()
         rclpy.try_shutdown()
     return 0
 
