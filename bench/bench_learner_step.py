@@ -10,7 +10,7 @@ evaluation of the beam search a regression over all instances), each with its ra
 memory per instance. The memory is filled to its bound (max_instances = N) with instances
 spread over the state-action box, so every stored example triggers the size bound (averaging).
 
-    .venv/bin/python bench/bench_learner_step.py                  # ~3-4 min
+    .venv/bin/python bench/bench_learner_step.py                  # ~40 s
     .venv/bin/python bench/bench_learner_step.py --steps 5000 --sizes 1000 10000 50000 100000
 """
 

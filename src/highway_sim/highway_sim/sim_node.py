@@ -422,9 +422,9 @@ def spin_main(
         if on_exit is not None and nodes:
             on_exit(nodes)
         if executor is not None:  # detach before destroying: a node destroyed while still
-            # attached to an executor can deadlock its teardown (rclcpp#272; seen once here:
-            # a simulator that never exited after SIGTERM)
-            for node in nodes:
+            # attached to an executor can deadlock its teardown (as in rclcpp#272; seen once
+            # here: a simulator that had not exited 20 s after SIGTERM)
+            for node in list(executor.get_nodes()):
                 executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)
         for node in reversed(nodes):

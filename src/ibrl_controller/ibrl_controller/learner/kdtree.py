@@ -268,7 +268,7 @@ def select(a, n, kth):
 def kth_smallest(a, n, kth, h):
     """The kth smallest (0-based) of a[:n] without reordering a: the root of a heap of the
     n - kth largest values (scanned from the end), or of the kth + 1 smallest (from the
-    start), whichever is smaller; h: scratch for it. The same value as select, at ~1/2 of
+    start), whichever is smaller; h: scratch for it. The same value as select, at ~2/3 of
     its cost on the beam search's short rows (a few dozen values, nearly sorted: the
     candidates come nearest first, so few values enter the heap after it is full)."""
     m = n - kth

@@ -334,7 +334,7 @@ def _argsup_kernel(
     _beam_q finishes each row (the k nearest, the weights, Q and dQ/da)."""
     nc, dz = len(ids), len(zs)
     da = la.shape[1]
-    rel = np.empty((nc, dz))
+    rel = np.empty(dz)  # zs - z_c of the candidate at hand
     vals = np.empty(nc)
     rel_a = np.empty(nc)
     b2 = np.empty((da, nc))
@@ -342,13 +342,13 @@ def _argsup_kernel(
         vals[c] = table_value(qtab, code, ids[c])
         acc = 0.0
         for j in range(dz):
-            rel[c, j] = zs[j] - z[ids[c], j]
-            acc += rel[c, j] * rel[c, j]
+            rel[j] = zs[j] - z[ids[c], j]
+            acc += rel[j] * rel[j]
         rel_a[c] = acc
         for i in range(da):
             acc = 0.0
             for j in range(dz):
-                acc += rel[c, j] * la[j, i]
+                acc += rel[j] * la[j, i]
             b2[i, c] = 2.0 * acc
     m = la.T @ la
     ng = grid.shape[0] + 1
