@@ -7,13 +7,16 @@ The memory is filled with instances spread over a 4-D state + 1-D action box (va
 smooth function), the DBN has learned a linear model of a random walk, and each slice is one
 observe() + plan(): updates mode (fixed count) for the rate, time mode for the budget share.
 
-    .venv/bin/python bench/bench_planner.py                       # ~2 min
+    .venv/bin/python bench/bench_planner.py                       # ~4 min
+    .venv/bin/python bench/bench_planner.py --strategies prioritized_sweeping \
+        prioritized_sweeping_batched                              # the batched/single ratio
     .venv/bin/python bench/bench_planner.py --sizes 10000 --slices 100 --budget-time 0.01
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -32,10 +35,10 @@ STATE_DIM = 4
 NAMES = ("s0", "s1", "s2", "s3")
 STRUCTURE = ("s0' <- s0, s1", "s1' <- s1, steering", "s2' <- s2", "s3' <- s3",
              "reward <- sq(s0'), sq(s1')")  # fmt: skip
-STRATEGIES = ("dyna", "forward", "backward", "prioritized_sweeping")
+STRATEGIES = ("dyna", "forward", "backward", "prioritized_sweeping", "prioritized_sweeping_batched")
 
 
-def make(n: int, strategy: str, rng) -> tuple[IBRLLearner, Planner]:
+def make(n: int, strategy: str, rng, updates: int = 10) -> tuple[IBRLLearner, Planner]:
     cfg = LearnerConfig(max_instances=n, initial_capacity=n + 2)
     ones = np.ones(STATE_DIM)
     learner = IBRLLearner(STATE_DIM, [-1.0], [1.0], cfg, -ones, ones, seed=0)
@@ -43,7 +46,10 @@ def make(n: int, strategy: str, rng) -> tuple[IBRLLearner, Planner]:
     v = -(np.sum(x[:, :STATE_DIM] ** 2, axis=1) + (x[:, -1] + 0.5 * x[:, 0]) ** 2)
     learner.q.add_instances(x, v + rng.normal(0.0, 0.05, n))
     learner.q.index.rebuild()
-    pc = PlannerConfig(strategy=strategy, structure=STRUCTURE, terminal="abs(s0) > 1.0")
+    batched = strategy.endswith("_batched")
+    pc = PlannerConfig(strategy=strategy.removesuffix("_batched"), structure=STRUCTURE,
+                       terminal="abs(s0) > 1.0", backup="batched" if batched else "single",
+                       budget_updates=updates, reward_max=0.0)  # fmt: skip
     planner = Planner.build(learner, pc, state_names=NAMES, action_names=("steering",))
     return learner, planner
 
@@ -86,6 +92,8 @@ def main() -> None:
     ap.add_argument("--slices", type=int, default=40, help="observe+plan slices per run")
     ap.add_argument("--time-slices", type=int, default=200, help="slices in time mode")
     ap.add_argument("--updates", type=int, default=10, help="updates per slice (updates mode)")
+    ap.add_argument("--batched-updates", type=int, default=500,
+                    help="backups per slice of the batched sweep (updates mode)")
     ap.add_argument("--budget-time", type=float, default=0.005, help="[s] time-mode slice")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="the budget's clock: wall (perf_counter, as deployed) or cpu "
@@ -98,10 +106,13 @@ def main() -> None:
             "slice p99 / budget", "max / budget", "(p99 - budget) / update",
             "CPU: p50 / budget", "CPU: p99 / budget"]  # fmt: skip
     print("| " + " | ".join(cols) + " |\n|" + "---|" * len(cols))
+    headline = {}
     for n in a.sizes:
         for strategy in a.strategies:
             rng = np.random.default_rng(0)
-            learner, planner = make(n, strategy, rng)
+            batched = strategy.endswith("_batched")
+            updates = a.batched_updates if batched else a.updates
+            learner, planner = make(n, strategy, rng, updates)
             s = rng.uniform(-0.5, 0.5, STATE_DIM)
             for _ in range(300):  # the model learns the dynamics first (no planning)
                 a_ = rng.uniform(-1, 1, 1)
@@ -109,7 +120,13 @@ def main() -> None:
                 planner.observe(s, a_, -float(s2[0] ** 2 + s2[1] ** 2), s2, False)
                 s = s2
             run(planner, 3, rng)  # warm-up: successor index
-            planner.budget = Budget(BudgetConfig("updates", updates=a.updates))
+            warm = 0.0
+            if batched:  # steady state: every row's successor argsup cached (timed apart)
+                t0 = time.thread_time()
+                sw = planner.sweep
+                sw.refresh(sw.refresh_order(sw.sync(), n))
+                warm = time.thread_time() - t0
+            planner.budget = Budget(BudgetConfig("updates", updates=updates))
             skipped0, up0 = planner.stats.skipped, planner.stats.updates
             total, _, _ = run(planner, a.slices, rng)
             sims = planner.stats.updates - up0 + planner.stats.skipped - skipped0
@@ -135,6 +152,13 @@ def main() -> None:
                    f"{np.percentile(cpus, 50) / b:.2f}",
                    f"{np.percentile(cpus, 99) / b:.2f}"]  # fmt: skip
             print("| " + " | ".join(map(str, row)) + " |", flush=True)
+            if strategy.startswith("prioritized_sweeping"):
+                headline[f"{'batched' if batched else 'single'}_backups_per_s@{n}"] = round(rate)
+                headline[f"{'batched' if batched else 'single'}_backups_per_cpu_s@{n}"] = round(
+                    cpu_rate)
+            if batched:
+                print(f"    batched sweep: {planner.sweep.stats}; cache warm-up {warm:.1f} CPU s "
+                      f"({n / max(warm, 1e-9):.0f} argsups/s)", flush=True)
             if a.verbose:
                 print(
                     f"    update {planner.budget.update_cost * 1e3:.2f} ms, pieces "
@@ -144,6 +168,12 @@ def main() -> None:
                     flush=True,
                 )
             learner.q.check_consistency()
+    for n in a.sizes:
+        b = headline.get(f"batched_backups_per_s@{n}")
+        s1 = headline.get(f"single_backups_per_s@{n}")
+        if b and s1:
+            headline[f"batched_over_single@{n}"] = round(b / s1, 1)
+    print(json.dumps(headline))
 
 
 if __name__ == "__main__":

@@ -5,7 +5,13 @@ planner_node:
     strategy: "prioritized_sweeping"   # none | dyna | forward | backward | prioritized_sweeping
     # Figure 2 step (5) "while there is available computation time":
     budget_mode: "updates"    # updates (fixed count per control step, reproducible) | time
-    budget_updates: 5         # value-propagation updates per control step (budget_mode updates)
+    budget_updates: 500       # backups per control step (budget_mode updates): ~10 ms here, enough
+                              # to carry a value change across the memory within a few steps
+    backup: "batched"         # prioritized_sweeping: batched (kernel matrix, kernel_sweep.py) | single
+    batch_size: 256           # batched: rows of largest |delta| backed up per batch
+    refreshes: 8              # batched: successor argsups re-searched per slice (time mode: per batch)
+    stale_distance: 0.25      # batched: successor move [kernel units] that marks its argsup stale
+    reward_max: 0.0           # the task's reward bound (lane following: every reward <= 0)
     budget_time: 0.005        # [s] planning slice per control step (budget_mode time)
     stats_period: 10          # [transitions] publish /ibrl/planner/stats every N
     features: ["lateral_offset", "heading_error", "curvature", "preview_curvature_2"]

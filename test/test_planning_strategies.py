@@ -21,7 +21,9 @@ N = 20  # chain states 0 .. N-1; moving right from N-2 ends the episode with rew
 
 def chain(strategy: str, seed: int = 0, updates: int = 5, **kw):
     """Instances (i, +1) for i = 0..N-2 with Q = 0, and a DBN that has learned the chain:
-    pos' = pos + 1, reward 0, terminal (reward 1) past N - 1.5."""
+    pos' = pos + 1, reward 0, terminal (reward 1) past N - 1.5. Prioritized sweeping is the
+    per-pair path unless kw says backup="batched"."""
+    kw = {"backup": "single", **kw}
     cfg = LearnerConfig(value_estimator="single", alpha_initial=1.0, alpha_floor=1.0,
                         visit_exponent=0.0, bandwidth=0.07, scaling="ranges", sigma_mode="off",
                         epsilon_initial=0.0, epsilon_floor=0.0)  # fmt: skip
@@ -29,6 +31,8 @@ def chain(strategy: str, seed: int = 0, updates: int = 5, **kw):
     x = np.column_stack([np.arange(N - 1.0), np.ones(N - 1)])
     slots = learner.q.add_instances(x, np.zeros(N - 1))
     learner.q.index.rebuild()
+    for r in (0.0, 1.0):  # the chain's rewards: the range stored values may span (value_bounds)
+        learner.q.observe_reward(r)
     model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"],
                      terminal=f"pos > {N - 1.5}", ridge=1e-6)  # fmt: skip
     for _ in range(3):
@@ -168,20 +172,112 @@ def test_bad_transitions_are_dropped_and_counted(s, a, r, s2, why):
     learner.q.check_consistency()
 
 
-def test_planning_never_drives_values_above_the_reward_bound():
-    """Failure mode 6 guard: with rewards <= 0 a planned target is never positive."""
+@pytest.mark.parametrize("strategy,backup", [("dyna", "single"),
+                                             ("prioritized_sweeping", "single"),
+                                             ("prioritized_sweeping", "batched")])  # fmt: skip
+def test_planning_never_drives_values_above_the_reward_bound(strategy, backup):
+    """With rewards <= 0 every planned value ends at or below 0, from an over-estimated start
+    (values 0.5 everywhere), and the reward model never predicts above reward_max."""
     learner, _, _, x = chain("dyna")
-    model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"], ridge=1e-6)
-    cfg = PlannerConfig(strategy="dyna", budget_updates=20, alpha_scale=1.0, alpha_max=1.0)
-    planner = Planner(learner, model, "dyna", cfg.budget(), cfg)
+    learner.q.reward_low, learner.q.reward_high = np.inf, -np.inf  # only this test's rewards
+    model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"], ridge=1e-6,
+                     reward_max=0.0)  # fmt: skip
+    cfg = PlannerConfig(strategy=strategy, backup=backup, budget_updates=20, alpha_scale=1.0,
+                        alpha_max=1.0, reward_max=0.0)  # fmt: skip
+    planner = Planner(learner, model, strategy, cfg.budget(), cfg)
     for i in range(N - 1):  # rewards all negative this time
         planner.observe(x[i][:1], x[i][1:], -0.01, [i + 1.0], False)
+    S = np.linspace(-5.0, 30.0, 50)[:, None]
+    assert np.all(model.predict(S, np.ones((50, 1)))[1] <= 0.0)  # extrapolation included
     learner.q.memory.q[:, learner.q.memory.alive_ids()] = 0.5  # an over-estimated start
-    for _ in range(40):
+    for _ in range(200):
         planner.plan()
-    assert np.max(learner.q.instances().q) < 0.5
     _lo, hi = planner.propagate.bounds()
     assert hi <= 0.0
+    assert np.max(learner.q.instances().values) <= hi  # the bound itself, not just "lower"
+
+
+def test_batched_sweep_propagates_a_new_reward_back_along_the_chain():
+    """The batched sweep carries the terminal reward to the chain's start within ten slices of
+    64 backups and the stored values reach the fixed point gamma^(N-2-i)."""
+    learner, planner, slots, x = chain("prioritized_sweeping", updates=64, backup="batched",
+                                       refreshes=N, batch_size=4)  # fmt: skip
+    g = learner.cfg.gamma
+    planner.observe(x[N - 2][:1], x[N - 2][1:], 1.0, [N - 1.0], True)
+    for _ in range(10):
+        planner.plan()
+    v = learner.q.memory.q[0, slots]
+    want = g ** (N - 2 - np.arange(N - 1))
+    # the kernel fixed point: gamma^(N-2-i) up to the small weight of the next instance along
+    np.testing.assert_allclose(v, want, rtol=2e-3)
+    assert np.all(np.diff(v) > 0)
+    sw = planner.sweep
+    assert sw.stats.backups == planner.stats.updates > 0
+    d, _ = sw.deltas(slots, 0, 0)
+    assert np.nanmax(np.abs(d)) < 0.3  # residuals fall as the sweep converges
+    learner.q.check_consistency()
+
+
+def test_batched_sweep_backs_up_the_largest_residuals_first():
+    learner, planner, slots, x = chain("prioritized_sweeping", updates=1, backup="batched",
+                                       refreshes=N, batch_size=1)  # fmt: skip
+    planner.observe(x[N - 2][:1], x[N - 2][1:], 1.0, [N - 1.0], True)
+    before = learner.q.memory.q[0, slots].copy()
+    planner.plan()  # one backup: the terminal pair has the only non-zero residual
+    changed = np.flatnonzero(learner.q.memory.q[0, slots] != before)
+    assert changed.tolist() == [N - 2]
+
+
+def test_batched_sweep_kernel_equals_its_reference():
+    from ibrl_controller.planning.kernel_sweep import _deltas_kernel, deltas_reference
+
+    rng = np.random.default_rng(3)
+    n, k, T = 40, 6, 2
+    nb_ids = rng.integers(-1, n, (T, n, k))
+    nb_ids = np.sort(nb_ids, axis=2)[:, :, ::-1].copy()  # valid ids first, -1 pads last
+    nb_w = rng.uniform(0.0, 1.0, (T, n, k))
+    birth = rng.integers(0, 5, n)
+    nb_birth = np.where(rng.random((T, n, k)) < 0.9, birth[np.maximum(nb_ids, 0)], -7)
+    alive = rng.random(n) < 0.85
+    qtab = rng.normal(-1.0, 1.0, (T, n))
+    reward, term = rng.uniform(-1.0, 0.0, n), rng.random(n) < 0.2
+    rows = np.flatnonzero(alive)
+    for t, code in ((0, 1), (1, 0), (0, -2), (1, -1)):
+        for w0, support in ((0.0, True), (0.3, False)):
+            args = (rows, reward, term, nb_ids, nb_w, nb_birth, qtab, t, code, alive, birth,
+                    w0, -2.0, 0.9, -5.0, 0.0)  # fmt: skip
+            want, want_stale = deltas_reference(*args, support)
+            out, stale = np.empty(len(rows)), np.zeros(len(rows), bool)
+            _deltas_kernel(*args, support, out, stale)
+            np.testing.assert_allclose(out, want, rtol=1e-12, atol=1e-12)
+            assert np.array_equal(stale, want_stale)
+
+
+def test_learner_values_stay_inside_the_reward_bounds():
+    """A property of the learner itself (no planner): with every reward in [-10, -0.001] no
+    stored value leaves [-10 / (1 - gamma), -0.001]; the same run with clip_values off does
+    leave it (kernel-regression TD steps overshoot), so the check can fail."""
+
+    def run(clip: bool) -> tuple[float, float, tuple[float, float]]:
+        cfg = LearnerConfig(gamma=0.9, clip_values=clip, bandwidth=0.3, alpha_initial=1.0,
+                            alpha_floor=1.0, visit_exponent=0.0, tau_d=0.3)  # fmt: skip
+        agent = IBRLLearner(2, [-1.0], [1.0], cfg, [-1.0, -1.0], [1.0, 1.0], seed=0)
+        rng = np.random.default_rng(0)
+        for _episode in range(30):
+            agent.begin_episode()
+            s, r = rng.uniform(-1, 1, 2), 0.0
+            for _step in range(30):
+                a = agent.step(s, r)
+                s = np.clip(s + 0.2 * np.array([a[0], rng.normal()]), -1, 1)
+                r = -0.001 - 3.0 * abs(s[1]) ** 3 * rng.random()
+            agent.step(s, -10.0, terminal=True)
+        v = agent.q.instances().values
+        return float(v.min()), float(v.max()), agent.q.value_bounds()
+
+    lo_v, hi_v, (lo, hi) = run(True)
+    assert lo <= lo_v and hi_v <= hi <= -0.001 + 1e-12
+    lo_v, hi_v, _ = run(False)
+    assert hi_v > hi or lo_v < lo
 
 
 def test_closed_planner_detaches_from_the_learner():
@@ -205,7 +301,9 @@ def test_planning_controller_trains_headless(strategy):
         sim = Simulator(SimConfig(track="oval", speed=25.0, max_trial_time=4.0), seed=0)
         # the lane state the DBN structure (LANE_STRUCTURE) is written for
         lane = ("lateral_offset", "heading_error", "curvature", "preview_curvature_2")
-        core = ControllerCore(ControllerConfig(seed=0, features=lane))
+        # a pessimistic Q0, as config/ibrl_lane.yaml: greedy successor actions have support
+        learner = LearnerConfig(bandwidth=0.05, prior_q=-10.0)
+        core = ControllerCore(ControllerConfig(seed=0, features=lane, learner=learner))
         ctl = PlanningController.build(core, PlannerConfig(strategy=strategy, budget_updates=3))
         planner = ctl.planner
         recs = train(sim, ctl, TrialSchedule.single("oval", 25), 4)

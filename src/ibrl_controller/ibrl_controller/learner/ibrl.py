@@ -123,6 +123,8 @@ class IBRLLearner:
         q.stamp = self.t
         if q.scaler.observe(state):  # running scale frozen now: re-index every instance
             q.reindex()
+        if self._prev is not None:
+            q.observe_reward(reward)
         if terminal:
             if self._prev is not None:
                 self._learn(reward)
@@ -199,7 +201,9 @@ class IBRLLearner:
         far = not math.isfinite(d2[0]) or d2[0] > cfg.tau_d**2
         if far and (cfg.store_error_threshold == 0.0 or abs(err) > cfg.store_error_threshold):
             # prev.x and target are finite (checked inputs): store without re-validating
-            q._store(prev.x[None], np.full((q.n_tables, 1), target), np.zeros(1), self.t, True)
+            lo, hi = q.value_bounds()
+            value = min(max(target, lo), hi)
+            q._store(prev.x[None], np.full((q.n_tables, 1), value), np.zeros(1), self.t, True)
             st.stored += 1
         else:  # background re-scoring on the lighter steps (bounds the worst step)
             q.size_bound.maintain()

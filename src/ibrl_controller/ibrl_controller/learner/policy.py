@@ -81,6 +81,13 @@ class BeamSearch:
         la, z_centre = self._action_part()
         return q.metric.L[:, :ds] @ u_s + z_centre, la
 
+    def state_part_batch(self, states: np.ndarray) -> np.ndarray:
+        """state_part's zs for rows of states (m, state_dim) -> (m, dim)."""
+        q, ds = self.q, self.q.state_dim
+        u_s = (states - q.scaler.offset[:ds]) / q.scaler.scale[:ds]
+        _, z_centre = self._action_part()
+        return u_s @ q.metric.L[:, :ds].T + z_centre
+
     def candidates(self, state: np.ndarray) -> Candidates:
         q, cfg = self.q, self.q.cfg
         zs, la = self.state_part(state)

@@ -52,6 +52,17 @@ def check_scalar(name: str, value) -> float:
     return v
 
 
+def value_range(reward_low: float, reward_high: float, gamma: float,
+                reward_max: float = np.inf) -> tuple[float, float]:
+    """The returns rewards in [reward_low, min(reward_high, reward_max)] allow, episodic or not:
+    [min(r_lo, r_lo / (1 - gamma)), max(r_hi, r_hi / (1 - gamma))]; (-inf, inf) before any
+    reward was seen."""
+    if not np.isfinite(reward_low):
+        return -np.inf, np.inf
+    hi = min(reward_high, reward_max)
+    return (min(reward_low, reward_low / (1.0 - gamma)), max(hi, hi / (1.0 - gamma)))
+
+
 @dataclass(frozen=True)
 class InstanceView:
     """A copy of the stored instances: slot ids, inputs x = [s, a], values (n_tables, n)."""
@@ -119,8 +130,40 @@ class QFunction:
         self.z_epoch = 0  # bumped when every z changes (re-index): cached candidates expire
         self._listeners: list[Listener] = []
         self._backup_parity = 0
+        # observed reward range: stored values are kept within what it allows (value_bounds)
+        self.reward_low, self.reward_high = np.inf, -np.inf
 
     # ------------------------------------------------------------------ coordinates
+    def observe_reward(self, r: float) -> None:
+        """A real reward: widens the observed range that value_bounds derives from."""
+        self.reward_low, self.reward_high = min(self.reward_low, r), max(self.reward_high, r)
+
+    def value_bounds(self) -> tuple[float, float]:
+        """Returns the observed rewards allow: [min(r_lo, r_lo/(1-gamma)), max(r_hi,
+        r_hi/(1-gamma))], r_hi at most cfg.reward_max (the task's bound); (-inf, inf) before
+        any reward or with cfg.clip_values off."""
+        if not self.cfg.clip_values:
+            return -np.inf, np.inf
+        return value_range(self.reward_low, self.reward_high, self.cfg.gamma, self.cfg.reward_max)
+
+    def _clip_values(self, slots: np.ndarray) -> None:
+        """Keep the values of `slots` inside value_bounds (every table)."""
+        lo, hi = self.value_bounds()
+        if np.isfinite(lo) and len(slots):
+            q = self.memory.q
+            q[:, slots] = np.minimum(np.maximum(q[:, slots], lo), hi)
+
+    def apply_value_deltas(self, slots: np.ndarray, table: int, delta: np.ndarray) -> None:
+        """Planner API (batched sweeps): Q_table[slots] += delta, kept within value_bounds,
+        with the bookkeeping of a TD update (averaging scores dirty, version, listeners)."""
+        slots = np.asarray(slots, np.int64)
+        before = self.memory.q[:, slots].copy()
+        self.memory.q[int(table), slots] += delta
+        self._clip_values(slots)
+        self.size_bound.mark_dirty(slots)
+        self.value_version += 1
+        self._notify("update", slots, self.memory.q[:, slots] - before)
+
     def to_z(self, x: np.ndarray) -> np.ndarray:
         """Whitened coordinates z = L . scale(x): Euclidean distance = kernel metric."""
         return self.scaler.transform(x) @ self.metric.L.T
@@ -238,6 +281,7 @@ class QFunction:
             self.metric.td_step_gram(alpha, err0, g)
         self.last_weights = (ids, p_full)  # for the agent's eligibility trace
         if len(slots):
+            self._clip_values(slots)
             self.size_bound.mark_dirty(slots)
             self.value_version += 1
             self._notify("update", slots, deltas)
@@ -324,6 +368,7 @@ class QFunction:
         for t in tables:
             self.memory.q[t, slots] += delta
             deltas[t] = delta
+        self._clip_values(slots)
         self.size_bound.mark_dirty(slots)
         self.value_version += 1
         self._notify("update", slots, deltas)

@@ -98,6 +98,11 @@ class Budget:
         """The next update's cost is measured from now (work in between is not an update)."""
         self._last = self.clock()
 
+    @property
+    def deadline(self) -> float:
+        """When this slice's time budget runs out (time mode), on this budget's clock."""
+        return self._t0 + self.cfg.time
+
     def elapsed(self) -> float:
         return self.clock() - self._t0
 

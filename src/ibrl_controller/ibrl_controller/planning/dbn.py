@@ -180,6 +180,7 @@ class DBNModel:
         forgetting: float = 1.0,
         error_rate: float = 0.01,
         state_scale=None,
+        reward_max: float = np.inf,
     ) -> None:
         self.state_names, self.action_names = tuple(state_names), tuple(action_names)
         ds, da = len(self.state_names), len(self.action_names)
@@ -206,6 +207,9 @@ class DBNModel:
         if scale.shape != (ds,) or not np.all(scale > 0):
             raise ValueError(f"state_scale: need {ds} positive values, got {state_scale}")
         self.state_scale = scale
+        if np.isnan(reward_max):
+            raise ValueError("reward_max: must be a number (inf: no bound)")
+        self.reward_max = float(reward_max)  # the task's reward bound: no prediction above it
         self.ms_error = 0.0  # running mean squared one-step error, scaled units
         self.transitions = 0
         self.version = 0
@@ -264,7 +268,7 @@ class DBNModel:
         T = self.is_terminal(N)
         if self.terminal_reward is not None:
             R = np.where(T, self.terminal_reward, R)
-        return N, R, T
+        return N, np.minimum(R, self.reward_max), T
 
     def is_terminal(self, N: np.ndarray) -> np.ndarray:
         out = np.zeros(len(N), bool)

@@ -20,6 +20,7 @@ import numpy as np
 
 from .budget import Budget, BudgetConfig
 from .dbn import DBNModel
+from .kernel_sweep import KernelSweep
 from .propagation import ValuePropagation
 from .strategies import BackwardSearch, Dyna, ForwardSearch, NoPlanning, Strategy
 from .successors import SuccessorIndex
@@ -54,7 +55,12 @@ class PlannerConfig:
     strategy: str = "prioritized_sweeping"  # none|dyna|forward|backward|prioritized_sweeping
     budget_mode: str = "updates"  # time | updates
     budget_time: float = 0.005  # [s] per control step (budget_mode time)
-    budget_updates: int = 5  # per control step (budget_mode updates)
+    budget_updates: int = 500  # backups per control step (budget_mode updates)
+    backup: str = "batched"  # prioritized_sweeping: batched (kernel_sweep.py) | single (per pair)
+    batch_size: int = 256  # batched: backups per batch (the largest priorities)
+    refreshes: int = 8  # batched: successor argsups re-searched per slice (time mode: per batch)
+    stale_distance: float = 0.25  # batched: successor move [kernel units] that stales its argsup
+    reward_max: float = float("inf")  # the task's reward bound: the reward model never above it
     horizon: int = 5  # forward: simulated steps per rollout
     rollout_noise: float = 0.3  # forward: first-action noise of later rollouts (half-range)
     predecessors: int = 8  # backward / sweeping: predecessors looked up per state
@@ -79,8 +85,14 @@ class PlannerConfig:
         self.structure = tuple(self.structure)
         if self.strategy not in STRATEGIES:
             raise ValueError(f"strategy={self.strategy!r}: must be one of {list(STRATEGIES)}")
+        if self.backup not in ("batched", "single"):
+            raise ValueError(f"backup={self.backup!r}: must be 'batched' or 'single'")
+        if int(self.refreshes) < 0:
+            raise ValueError(f"refreshes={self.refreshes!r}: must be >= 0")
+        if np.isnan(float(self.reward_max)):
+            raise ValueError("reward_max: must be a number (.inf: no bound)")
         for name in ("horizon", "predecessors", "model_push_cap", "refresh_every",
-                     "index_shard", "maintenance_batch"):  # fmt: skip
+                     "index_shard", "maintenance_batch", "batch_size"):  # fmt: skip
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 1")
         for name in ("min_priority", "model_change_tol", "rollout_noise"):
@@ -174,7 +186,7 @@ def make_model(cfg: PlannerConfig, state_names, action_names, state_scale=None) 
         _log.warning("planner: terminal predicate %r dropped (%s)", terminal, exc)
         terminal = ""
     return DBNModel(state_names, action_names, lines, terminal, cfg.ridge, cfg.forgetting,
-                    cfg.error_rate, state_scale)  # fmt: skip
+                    cfg.error_rate, state_scale, cfg.reward_max)  # fmt: skip
 
 
 class Planner:
@@ -206,7 +218,14 @@ class Planner:
         self.propagate = ValuePropagation(learner, model, cfg.alpha_scale, cfg.alpha_max,
                                           cfg.require_support)  # fmt: skip
         self.successors = SuccessorIndex(self.q, model, cfg.refresh_every, cfg.index_shard)
-        self.strategy: Strategy = STRATEGIES[cfg.strategy](self)
+        self.sweep: KernelSweep | None = None
+        if cfg.strategy == "prioritized_sweeping" and cfg.backup == "batched":
+            self.sweep = KernelSweep(learner, model, cfg.batch_size, cfg.refreshes,
+                                     cfg.refresh_every, cfg.stale_distance, cfg.require_support,
+                                     cfg.alpha_scale, cfg.alpha_max)  # fmt: skip
+            self.strategy: Strategy = NoPlanning(self)
+        else:
+            self.strategy = STRATEGIES[cfg.strategy](self)
         self.stats = PlannerStats(strategy=cfg.strategy)
         self.last_rejection = ""
         self.closed = False
@@ -264,7 +283,10 @@ class Planner:
             return False
         s, a, s2 = (np.asarray(v, dtype=float).copy() for v in (s, a, s2))
         self.model.observe(s, a, float(r), s2, bool(terminal))
+        self.q.observe_reward(float(r))  # planned values obey the same bounds as learned ones
         self.successors.tick()
+        if self.sweep is not None:
+            self.sweep.tick()
         self.strategy.on_observe(s, a, float(r), s2, bool(terminal))
         self.stats.transitions += 1
         self.stats.model_error = self.model.error
@@ -278,6 +300,8 @@ class Planner:
         if self.closed:
             st.updates_last_step = 0
             return st
+        if self.sweep is not None:
+            return self._plan_batched()
         b = self.budget
         b.start()
         n = 0  # pairs simulated (the budget counts skipped pairs too: they cost a search)
@@ -317,6 +341,23 @@ class Planner:
         st.skipped = self.propagate.skipped
         st.queue_length = self.strategy.queue_length()
         st.budget_used = b.used(n, elapsed)
+        st.slices += 1
+        st.last_slice_time = elapsed
+        return st
+
+    def _plan_batched(self) -> PlannerStats:
+        """plan() for the batched sweep: a backup count, or a time budget (a deadline)."""
+        st, b = self.stats, self.budget
+        b.start()
+        if b.cfg.mode == "updates":
+            done = self.sweep.plan(b.cfg.updates) if b.cfg.updates > 0 else 0
+        else:
+            done = self.sweep.plan(0, b.clock, b.deadline)
+        elapsed = b.elapsed()
+        st.updates += done
+        st.updates_last_step = done
+        st.queue_length = self.sweep.queue_length(self.cfg.min_priority)
+        st.budget_used = b.used(done, elapsed)
         st.slices += 1
         st.last_slice_time = elapsed
         return st

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ibrl_controller.learner.qfunction import value_range
+
 
 @dataclass
 class Backup:
@@ -61,11 +63,8 @@ class ValuePropagation:
         return t, (1 - t) if self.learner.cfg.value_estimator == "double" else "min"
 
     def bounds(self) -> tuple[float, float]:
-        m, g = self.model, self.learner.cfg.gamma
-        if not np.isfinite(m.reward_low):
-            return -np.inf, np.inf
-        lo, hi = m.reward_low, m.reward_high
-        return min(lo, lo / (1.0 - g)), max(hi, hi / (1.0 - g))
+        m = self.model
+        return value_range(m.reward_low, m.reward_high, self.learner.cfg.gamma, m.reward_max)
 
     def greedy_value(self, s: np.ndarray, table, other) -> tuple[float, np.ndarray, bool]:
         """max_a Q(s, a) (selected with `table`, evaluated with `other`), the argsup, and

@@ -1,0 +1,193 @@
+"""The `lane` representation with planning: learning curves of IBRL on the raw lane state
+(lateral offset, heading error, curvature, preview curvature) for several planning budgets
+(backups per real step; 0 = model-free), against the hand-coded controller on the same trials.
+
+Each (seed, budget) run trains from scratch on one track and speed with the controller settings
+of config/ibrl_lane.yaml (+ `-p` overrides) and config/planner.yaml (+ `-P`), then evaluates the
+greedy policy on --eval-trials trials whose seeds (1000 + seed, ...) no training trial uses.
+Runs go to a pool of --workers processes; each run's result is written to --out as it finishes.
+
+    .venv/bin/python bench/experiments/lane_planning.py --seeds 1 2 3 --trials 60 \
+        --backups 0 50 500 --out docs/img/lane_planning.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from multiprocessing import get_context
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parents[2]
+for _pkg in ("ibrl_controller", "highway_sim"):
+    if str(ROOT / "src" / _pkg) not in sys.path:
+        sys.path.insert(0, str(ROOT / "src" / _pkg))
+
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+
+def _overrides(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"expected NAME=VALUE, got {item!r}")
+        out[name.strip()] = yaml.safe_load(value)
+    return out
+
+
+def build(seed: int, backups: int, args):
+    """(agent that trains, controller core evaluated greedily, planner or None)."""
+    from ibrl_controller.controller import (
+        ControllerCore,
+        controller_config_from_params,
+        load_controller_params,  # fmt: skip
+    )
+    from ibrl_controller.planning import PlannerConfig, PlanningController
+
+    params = load_controller_params(args.config, _overrides(args.param))
+    core = ControllerCore(controller_config_from_params({**params, "seed": seed, "mode": "learn"}))
+    if backups == 0:
+        return core, core, None
+    pp = PlannerConfig.yaml_params(args.planner_config, _overrides(args.planner_param))
+    pc = PlannerConfig.from_dict({**pp, "seed": seed, "budget_updates": backups})
+    ctl = PlanningController.build(core, pc)
+    return ctl, core, ctl.planner
+
+
+def smoothness(steering: list[float]) -> float:
+    """RMS step-to-step change of the steering command [rad]."""
+    d = np.diff(np.asarray(steering))
+    return float(np.sqrt(np.mean(d**2))) if len(d) else 0.0
+
+
+def drive(sim, agent, track: str, speed: float):
+    """One trial; returns (summary, steering commands)."""
+    obs = sim.reset(track=track, speed=speed)
+    agent.begin_trial()
+    reward, steer = 0.0, []
+    while True:
+        st, acc = agent.step(obs, reward)
+        steer.append(st)
+        res = sim.step(st, acc)
+        obs, reward = res.observation, res.reward
+        if res.terminal:
+            trunc = res.summary.termination_reason == "timeout"
+            agent.step(obs, reward, terminal=True, truncated=trunc)
+            return res.summary, steer
+
+
+def one_run(job) -> dict:
+    seed, backups, args = job
+    from highway_sim.simulator import SimConfig, Simulator
+    from ibrl_controller.evaluation import HandcodedAgent
+
+    cfg = SimConfig(max_trial_time=args.trial_time)
+    agent, core, planner = build(seed, backups, args)
+    sim, ref_sim, hc = Simulator(cfg, seed=seed), Simulator(cfg, seed=seed), HandcodedAgent()
+    rows, cpu0 = [], time.process_time()
+    for i in range(args.trials):
+        c0 = time.process_time()
+        s, _ = drive(sim, agent, args.track, args.speed)
+        cpu = time.process_time() - c0
+        h, _ = drive(ref_sim, hc, args.track, args.speed)
+        rows.append(dict(trial=i, reward=s.total_reward, handcoded=h.total_reward,
+                         off_road=s.termination_reason == "off_road", steps=s.steps,
+                         cpu=cpu, instances=int(core.learner.q.count)))  # fmt: skip
+    train_cpu = time.process_time() - cpu0
+    core.cfg.mode = "evaluate"
+    ev = []
+    for j in range(args.eval_trials):
+        trial_seed = 1000 + 10 * seed + j
+        es, hs = Simulator(cfg, seed=trial_seed), Simulator(cfg, seed=trial_seed)
+        s, steer = drive(es, core, args.track, args.speed)
+        h, hsteer = drive(hs, hc, args.track, args.speed)
+        ev.append(dict(reward=s.total_reward, handcoded=h.total_reward,
+                       completed=s.termination_reason == "timeout",
+                       smooth=smoothness(steer[100:]),
+                       smooth_handcoded=smoothness(hsteer[100:])))  # fmt: skip
+    q = core.learner.q
+    vals = q.memory.q[:, q.memory.alive_ids()]
+    out = dict(seed=seed, backups=backups, trials=rows, eval=ev, train_cpu=train_cpu,
+               steps=int(sum(r["steps"] for r in rows)),
+               q_max=float(vals.max()) if vals.size else 0.0,
+               planner_updates=int(planner.stats.updates) if planner else 0)  # fmt: skip
+    return out
+
+
+def summarise(runs: list[dict]) -> str:
+    """Markdown table: per budget, mean and 95 % t-band over seeds."""
+    from scipy import stats
+
+    def band(v):
+        v = np.asarray(v, float)
+        if len(v) < 2:
+            return f"{v.mean():.3g}"
+        h = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
+        return f"{v.mean():.3g} ± {h:.2g}"
+
+    lines = ["| backups / step | seeds | greedy cost / hand-coded | greedy completed | "
+             "last 10 training trials: cost / hand-coded | off-road training trials | "
+             "steering RMS change (learned / hand-coded) [mrad] | instances | CPU per step [ms] |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for b in sorted({r["backups"] for r in runs}):
+        rs = [r for r in runs if r["backups"] == b]
+        g = [np.mean([e["reward"] for e in r["eval"]])
+             / np.mean([e["handcoded"] for e in r["eval"]]) for r in rs]  # fmt: skip
+        done = sum(e["completed"] for r in rs for e in r["eval"])
+        n_ev = sum(len(r["eval"]) for r in rs)
+        last = [sum(t["reward"] for t in r["trials"][-10:])
+                / sum(t["handcoded"] for t in r["trials"][-10:]) for r in rs]  # fmt: skip
+        off = [sum(t["off_road"] for t in r["trials"]) for r in rs]
+        sm = [np.mean([e["smooth"] for e in r["eval"]]) * 1e3 for r in rs]
+        smh = [np.mean([e["smooth_handcoded"] for e in r["eval"]]) * 1e3 for r in rs]
+        inst = [r["trials"][-1]["instances"] for r in rs]
+        cpu = [r["train_cpu"] / r["steps"] * 1e3 for r in rs]
+        lines.append(f"| {b} | {len(rs)} | {band(g)} | {done}/{n_ev} | {band(last)} | {off} | "
+                     f"{band(sm)} / {band(smh)} | {band(inst)} | {band(cpu)} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--trials", type=int, default=60)
+    ap.add_argument("--trial-time", type=float, default=60.0, help="[s] per trial")
+    ap.add_argument("--track", default="oval")
+    ap.add_argument("--speed", type=float, default=25.0)
+    ap.add_argument("--eval-trials", type=int, default=2)
+    ap.add_argument("--backups", type=int, nargs="+", default=[0, 50, 500])
+    ap.add_argument("--config", default=str(ROOT / "config" / "ibrl_lane.yaml"))
+    ap.add_argument("-p", "--param", action="append", default=[], help="controller NAME=VALUE")
+    ap.add_argument("--planner-config", default=str(ROOT / "config" / "planner.yaml"))
+    ap.add_argument("-P", "--planner-param", action="append", default=[], help="planner NAME=VALUE")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "lane_planning.json"))
+    ap.add_argument("--table", metavar="JSON", help="only print the table of a saved run")
+    args = ap.parse_args()
+    if args.table:
+        print(summarise(json.loads(Path(args.table).read_text())["runs"]))
+        return
+    jobs = [(s, b, args) for b in args.backups for s in args.seeds]
+    out = Path(args.out)
+    runs = []
+    with get_context("spawn").Pool(args.workers) as pool:
+        for r in pool.imap_unordered(one_run, jobs):
+            runs.append(r)
+            g = [e["reward"] for e in r["eval"]]
+            print(f"seed {r['seed']} backups {r['backups']}: greedy {np.mean(g):.4f}, "
+                  f"off-road training trials {sum(t['off_road'] for t in r['trials'])}, "
+                  f"CPU {r['train_cpu']:.0f} s", flush=True)
+            meta = {k: v for k, v in vars(args).items() if k != "table"}
+            out.write_text(json.dumps({"args": meta, "runs": runs}))  # saved as each run ends
+    print(summarise(runs))
+
+
+if __name__ == "__main__":
+    main()
