@@ -8,8 +8,9 @@
 # Q-learning (Figure 1, Eq. 1-2)
 gamma: 0.99  # discount factor, per step
 value_estimator: "double"  # single | double | clipped  (remedy for over-estimation)
-clip_values: true  # keep stored values within what the observed rewards allow
-reward_max: .inf  # the task's reward bound (values never above its return)
+clip_values: true  # keep stored values within the returns reward_min/max allow
+reward_min: -.inf  # the task's smallest reward (-.inf: unbounded)
+reward_max: .inf  # the task's largest reward (.inf: unbounded)
 
 # alpha(t): learning rate schedule, Eq. 2
 alpha_schedule: "constant"  # constant | exponential | harmonic

@@ -1,7 +1,14 @@
 """Train the IBRL learner on Gymnasium's Pendulum-v1 (continuous state and action).
 
-    .venv/bin/python examples/ibrl_pendulum.py --episodes 60 --seed 0
+    .venv/bin/python examples/ibrl_pendulum.py --steps 10000 --seed 0      # with planning
+    .venv/bin/python examples/ibrl_pendulum.py --episodes 60 --seed 0 --no-plan
     .venv/bin/python examples/ibrl_pendulum.py --set gamma=0.95 --set value_estimator=single
+
+Planning (on unless --no-plan): a Planner with batched prioritized sweeping on the learner, its
+DBN written for the pendulum (PENDULUM_MODEL: the dynamics are linear in these product terms
+of (cos, sin, thdot, torque) to first order in dt; the reward -(theta^2 + 0.1 thdot^2 + 0.001
+u^2) is fitted on cos, cos^2, thdot^2, torque^2, since theta^2 is no linear function of the
+observation), reward_max 0 (every Pendulum reward is <= 0); --set-planner overrides it.
 
 Prints the return of every training episode (a random policy gets about -1200 per episode),
 then the mean return of greedy evaluation episodes (no learning) and the learner's counters.
@@ -42,6 +49,29 @@ PENDULUM = {
 }
 
 
+# The pendulum DBN (ibrl_controller.planning.dbn syntax), with observation names cos, sin, thdot.
+PENDULUM_MODEL = {
+    "structure": [
+        "cos' <- cos, sin*thdot, sin*sin, sin*torque",
+        "sin' <- sin, cos*thdot, cos*sin, cos*torque",
+        "thdot' <- thdot, sin, torque",
+        "reward <- cos, sq(cos), sq(thdot), sq(torque)",
+    ],
+    "terminal": "",
+    "reward_max": 0.0,
+    "budget_updates": 500,
+}
+
+
+def make_planner(agent: IBRLAgent, overrides: dict):
+    """A batched prioritized-sweeping planner on the agent's learner, with the pendulum DBN."""
+    from ibrl_controller.planning import Planner, PlannerConfig
+
+    cfg = PlannerConfig.from_dict({**PENDULUM_MODEL, **overrides})
+    return Planner.build(agent.learner, cfg, state_names=("cos", "sin", "thdot"),
+                         action_names=("torque",), state_scale=np.array([1.0, 1.0, 8.0]))
+
+
 def train_with_replay(agent: IBRLAgent, env, args, report) -> list[float]:
     """Online learning (agent.step) plus, after each episode, backups of recorded transitions."""
     learner, q = agent.learner, agent.learner.q
@@ -73,7 +103,13 @@ def train_with_replay(agent: IBRLAgent, env, args, report) -> list[float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--episodes", type=int, default=60)
+    ap.add_argument("--episodes", type=int, default=None, help="training episodes")
+    ap.add_argument("--steps", type=int, default=None,
+                    help="training environment steps (instead of --episodes; default 10000)")
+    ap.add_argument("--no-plan", dest="plan", action="store_false",
+                    help="model-free: no planner")
+    ap.add_argument("--set-planner", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a PlannerConfig field (YAML value), repeatable")
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
@@ -92,13 +128,33 @@ def main() -> None:
     ap.add_argument("--save", type=Path, help="save the trained learner here (.npz)")
     args = ap.parse_args()
 
-    overrides = dict(PENDULUM)
-    for item in args.set:
-        key, _, value = item.partition("=")
-        overrides[key] = yaml.safe_load(value)
-    cfg = LearnerConfig.from_dict(overrides)
+    if args.episodes is not None and args.steps is not None:
+        ap.error("give --episodes or --steps, not both")
+    if args.episodes is None and args.steps is None:
+        args.steps = 10_000
+    if args.replay > 0 and args.episodes is None:
+        ap.error("--replay needs --episodes")
+
+    def parse(items: list[str]) -> dict:
+        out = {}
+        for item in items:
+            key, sep, value = item.partition("=")
+            if not sep:
+                ap.error(f"expected KEY=VALUE, got {item!r}")
+            out[key] = yaml.safe_load(value)
+        return out
+
+    try:
+        cfg = LearnerConfig.from_dict({**PENDULUM, **parse(args.set)})
+    except ValueError as exc:
+        ap.error(str(exc))
     env = gym.make("Pendulum-v1")
     agent = IBRLAgent.from_env(env, cfg, seed=args.seed)
+    if args.plan:
+        try:
+            agent.planner = make_planner(agent, parse(args.set_planner))
+        except ValueError as exc:
+            ap.error(str(exc))
     t0 = time.perf_counter()
 
     def report(i: int, ret: float) -> None:
@@ -112,13 +168,16 @@ def main() -> None:
     if args.replay > 0:
         returns = train_with_replay(agent, env, args, report)
     else:
-        returns = agent.train(env, args.episodes, seed=args.seed, callback=report)
+        returns = agent.train(env, args.episodes, seed=args.seed, callback=report,
+                              steps=args.steps)  # fmt: skip
     train_s = time.perf_counter() - t0
     evals = agent.evaluate(env, args.eval_episodes, seed=10_000 + args.seed)
     last10 = float(np.mean(returns[-10:]))
-    print(
-        f"training: {args.episodes} episodes in {train_s:.0f} s; mean of the last 10: {last10:.1f}"
-    )
+    print(f"training: {len(returns)} episodes, {agent.steps} steps in {train_s:.0f} s; "
+          f"mean of the last 10: {last10:.1f}")  # fmt: skip
+    if agent.planner is not None:
+        st = agent.planner.stats
+        print(f"planner: {st.updates} backups, model error {st.model_error:.4f} (scaled RMS)")
     print(
         f"greedy evaluation over {args.eval_episodes} episodes: mean {np.mean(evals):.1f}, "
         f"min {np.min(evals):.1f}, max {np.max(evals):.1f}"
@@ -128,6 +187,7 @@ def main() -> None:
     if args.save:
         agent.learner.save(args.save)
         print(f"saved to {args.save}")
+    print(f"greedy mean return: {np.mean(evals):.1f}")
 
 
 if __name__ == "__main__":

@@ -87,3 +87,8 @@ def test_demo(tmp_path):
     check_run_folder(run_dir, 2)
     assert (bags / run_dir.name / "metadata.yaml").is_file()
     assert (run_dir / "demo.rrd").stat().st_size > 0
+    # the demo runs the whole design: the planner sweeps, its stats are in the bag and summary
+    import json
+
+    planning = json.loads((run_dir / "summary.json").read_text())["planner"]
+    assert planning["strategy"] == "prioritized_sweeping" and planning["transitions"] > 0

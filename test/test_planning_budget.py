@@ -18,7 +18,10 @@ STRUCTURE = ("s0' <- s0, s1", "s1' <- s1, steering", "s2' <- s2", "s3' <- s3",
 
 
 def filled(n: int, strategy: str, clock=None, **kw) -> tuple[IBRLLearner, Planner, object]:
-    """n instances over a 4-D state + 1-D action box, a DBN that has seen 100 transitions."""
+    """n instances over a 4-D state + 1-D action box, a DBN that has seen 100 transitions.
+    Prioritized sweeping is the per-pair path (its deferred work is what these tests budget)
+    unless kw says backup="batched"."""
+    kw = {"backup": "single", "budget_updates": 5, **kw}
     rng = np.random.default_rng(0)
     cfg = LearnerConfig(max_instances=n, initial_capacity=n + 2)
     ones = np.ones(DS)
@@ -195,14 +198,21 @@ def test_time_budget_on_the_real_clock_with_a_large_memory():
     assert planner.successors.rebuilds >= 1  # whole refreshes done, piece by piece
 
 
-def _run_updates_mode(strategy: str, seed: int):
+def _run_updates_mode(strategy: str, seed: int, **kw):
     learner, planner, rng = filled(1500, strategy, refresh_every=2, index_shard=256,
                                    maintenance_batch=256, model_change_tol=0.0,
-                                   require_support=False, seed=seed)  # fmt: skip
+                                   require_support=False, seed=seed, **kw)  # fmt: skip
     for _ in range(30):
         observe(planner, rng)
         planner.plan()
     return learner.q.memory.q.copy(), planner.stats
+
+
+def test_batched_sweep_is_deterministic_and_counts_its_backups_exactly():
+    q1, s1 = _run_updates_mode("prioritized_sweeping", 3, backup="batched", budget_updates=300)
+    q2, s2 = _run_updates_mode("prioritized_sweeping", 3, backup="batched", budget_updates=300)
+    assert np.array_equal(q1, q2) and s1.updates == s2.updates
+    assert 0 < s1.updates <= 30 * 300 and s1.updates_last_step <= 300
 
 
 @pytest.mark.parametrize("strategy", ["prioritized_sweeping", "backward", "dyna"])

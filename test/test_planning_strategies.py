@@ -19,20 +19,18 @@ from ibrl_controller.planning import (
 N = 20  # chain states 0 .. N-1; moving right from N-2 ends the episode with reward 1
 
 
-def chain(strategy: str, seed: int = 0, updates: int = 5, **kw):
+def chain(strategy: str, seed: int = 0, updates: int = 5, learner_kw=None, **kw):
     """Instances (i, +1) for i = 0..N-2 with Q = 0, and a DBN that has learned the chain:
     pos' = pos + 1, reward 0, terminal (reward 1) past N - 1.5. Prioritized sweeping is the
     per-pair path unless kw says backup="batched"."""
     kw = {"backup": "single", **kw}
     cfg = LearnerConfig(value_estimator="single", alpha_initial=1.0, alpha_floor=1.0,
                         visit_exponent=0.0, bandwidth=0.07, scaling="ranges", sigma_mode="off",
-                        epsilon_initial=0.0, epsilon_floor=0.0)  # fmt: skip
+                        epsilon_initial=0.0, epsilon_floor=0.0, **(learner_kw or {}))  # fmt: skip
     learner = IBRLLearner(1, [-1.0], [1.0], cfg, [0.0], [N - 1.0], seed=seed)
     x = np.column_stack([np.arange(N - 1.0), np.ones(N - 1)])
     slots = learner.q.add_instances(x, np.zeros(N - 1))
     learner.q.index.rebuild()
-    for r in (0.0, 1.0):  # the chain's rewards: the range stored values may span (value_bounds)
-        learner.q.observe_reward(r)
     model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"],
                      terminal=f"pos > {N - 1.5}", ridge=1e-6)  # fmt: skip
     for _ in range(3):
@@ -176,10 +174,12 @@ def test_bad_transitions_are_dropped_and_counted(s, a, r, s2, why):
                                              ("prioritized_sweeping", "single"),
                                              ("prioritized_sweeping", "batched")])  # fmt: skip
 def test_planning_never_drives_values_above_the_reward_bound(strategy, backup):
-    """With rewards <= 0 every planned value ends at or below 0, from an over-estimated start
-    (values 0.5 everywhere), and the reward model never predicts above reward_max."""
-    learner, _, _, x = chain("dyna")
-    learner.q.reward_low, learner.q.reward_high = np.inf, -np.inf  # only this test's rewards
+    """With rewards <= 0 (the task's bound, reward_max 0, given to the learner and the model)
+    every stored value ends at or below 0 from an over-estimated start (0.5 everywhere), every
+    planned target is at most the observed reward bound, and the reward model never predicts
+    above 0. Without the learner's bound the per-pair paths leave it (Eq. 2 on a neighbourhood
+    overshoots its target)."""
+    learner, _, _, x = chain("dyna", learner_kw={"reward_max": 0.0})
     model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"], ridge=1e-6,
                      reward_max=0.0)  # fmt: skip
     cfg = PlannerConfig(strategy=strategy, backup=backup, budget_updates=20, alpha_scale=1.0,
@@ -193,8 +193,8 @@ def test_planning_never_drives_values_above_the_reward_bound(strategy, backup):
     for _ in range(200):
         planner.plan()
     _lo, hi = planner.propagate.bounds()
-    assert hi <= 0.0
-    assert np.max(learner.q.instances().values) <= hi  # the bound itself, not just "lower"
+    assert hi <= -0.01 + 1e-12  # targets: the largest observed reward's return
+    assert np.max(learner.q.instances().values) <= 0.0  # the bound itself, not just "lower"
 
 
 def test_batched_sweep_propagates_a_new_reward_back_along_the_chain():
@@ -254,13 +254,14 @@ def test_batched_sweep_kernel_equals_its_reference():
 
 
 def test_learner_values_stay_inside_the_reward_bounds():
-    """A property of the learner itself (no planner): with every reward in [-10, -0.001] no
-    stored value leaves [-10 / (1 - gamma), -0.001]; the same run with clip_values off does
-    leave it (kernel-regression TD steps overshoot), so the check can fail."""
+    """A property of the learner itself (no planner): with every reward in [-10, -0.001] (the
+    task's bounds, given) no stored value leaves [-10 / (1 - gamma), -0.001]; the same run with
+    clip_values off does leave it (kernel-regression TD steps overshoot), so the check can fail."""
 
     def run(clip: bool) -> tuple[float, float, tuple[float, float]]:
         cfg = LearnerConfig(gamma=0.9, clip_values=clip, bandwidth=0.3, alpha_initial=1.0,
-                            alpha_floor=1.0, visit_exponent=0.0, tau_d=0.3)  # fmt: skip
+                            alpha_floor=1.0, visit_exponent=0.0, tau_d=0.3, reward_min=-10.0,
+                            reward_max=-0.001)  # fmt: skip
         agent = IBRLLearner(2, [-1.0], [1.0], cfg, [-1.0, -1.0], [1.0, 1.0], seed=0)
         rng = np.random.default_rng(0)
         for _episode in range(30):
@@ -277,7 +278,7 @@ def test_learner_values_stay_inside_the_reward_bounds():
     lo_v, hi_v, (lo, hi) = run(True)
     assert lo <= lo_v and hi_v <= hi <= -0.001 + 1e-12
     lo_v, hi_v, _ = run(False)
-    assert hi_v > hi or lo_v < lo
+    assert hi_v > hi or lo_v < lo, (lo_v, hi_v, lo, hi)
 
 
 def test_closed_planner_detaches_from_the_learner():

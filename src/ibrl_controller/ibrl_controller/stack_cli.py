@@ -16,6 +16,8 @@ REPO = Path(__file__).resolve().parents[3]
 DEFAULT_CONTROLLER_CONFIG = REPO / "config" / "ibrl_controller.yaml"
 DEFAULT_SIM_CONFIG = REPO / "config" / "highway_sim.yaml"
 DEFAULT_PLANNER_CONFIG = REPO / "config" / "planner.yaml"
+# the demo's controller: the paper's raw lane state, with the planner sweeping (docs/results.md)
+DEMO_CONTROLLER_CONFIG = REPO / "config" / "ibrl_lane.yaml"
 console = Console(stderr=True)
 
 
@@ -158,13 +160,15 @@ def cmd_train(args) -> int:
     return 0
 
 
-def finish_run(run_dir: Path, rows: list[dict], sim_config, tracks, speeds) -> dict:
-    """trials.csv, summary.json and the learning-curve plot of a run."""
+def finish_run(run_dir: Path, rows: list[dict], sim_config, tracks, speeds,
+               extra: dict | None = None) -> dict:  # fmt: skip
+    """trials.csv, summary.json (with `extra`) and the learning-curve plot of a run."""
     from ibrl_controller import run_folder
 
     reference = handcoded_reference(sim_config, tracks, speeds)
     run_folder.write_trials(run_dir, rows)
-    summary = run_folder.write_summary(run_dir, rows, {"handcoded_mean_reward": reference})
+    summary = run_folder.write_summary(run_dir, rows,
+                                       {"handcoded_mean_reward": reference, **(extra or {})})
     run_folder.plot_learning_curve(
         run_dir / "learning_curve.png", rows, reference,
         title=f"{'/'.join(tracks)} at {'/'.join(f'{v:g}' for v in speeds)} m/s, "
@@ -178,6 +182,26 @@ def finish_run(run_dir: Path, rows: list[dict], sim_config, tracks, speeds) -> d
         f"  learning curve: {run_dir / 'learning_curve.png'}"
     )
     return summary
+
+
+def planner_summary(bag: Path) -> dict:
+    """What planning did, from the last /ibrl/planner/stats message of a bag ({} if none)."""
+    from ibrl_controller.bag.reader import BagError, open_bag
+
+    last = None
+    try:
+        with open_bag(bag) as reader:
+            for _, msg in reader.decoded(["/ibrl/planner/stats"]):
+                last = msg
+    except (BagError, OSError) as exc:
+        console.print(f"[yellow]  planner stats unreadable: {exc}")
+        return {}
+    if last is None:
+        return {}
+    n = max(int(last.transitions), 1)
+    return {"strategy": last.strategy, "transitions": int(last.transitions),
+            "updates": int(last.updates), "updates_per_transition": int(last.updates) / n,
+            "model_error": float(last.model_error), "rejected": int(last.rejected)}  # fmt: skip
 
 
 def handcoded_reference(sim_config, tracks, speeds, trials: int = 2) -> float:
@@ -320,11 +344,11 @@ def _recorder_subscribes(monitor, topic: str) -> bool:
 def cmd_demo(args) -> int:
     """Train through ROS on the default track, evaluate, convert the bag to Rerun."""
     run_args = argparse.Namespace(
-        config=str(DEFAULT_CONTROLLER_CONFIG), tracks=[args.track], speeds=[args.speed],
+        config=str(DEMO_CONTROLLER_CONFIG), tracks=[args.track], speeds=[args.speed],
         order="cycle", dynamics="simple", trials=args.trials, trial_time=args.trial_time,
         seed=args.seed, runs_dir=args.runs_dir, name="demo", param=[],
         sim_config=str(DEFAULT_SIM_CONFIG), record=True, bags_dir=args.bags_dir, load="",
-        timeout=0.0,
+        timeout=0.0, planner="prioritized_sweeping", planner_config=str(DEFAULT_PLANNER_CONFIG),
     )  # fmt: skip
     console.rule("[bold]1/3 training through ROS 2 (lockstep), recording every topic")
     from highway_sim.simulator import SimConfig
@@ -339,14 +363,23 @@ def cmd_demo(args) -> int:
     if not rows:
         console.print("[red]no trial finished; see the logs in " + str(run_dir))
         return 1
-    finish_run(run_dir, rows, sim_config, [args.track], [args.speed])
+    planning = planner_summary(bag)
+    finish_run(run_dir, rows, sim_config, [args.track], [args.speed], {"planner": planning})
+    if planning:
+        console.print(
+            f"  planning: {planning['updates']} backups over {planning['transitions']} real "
+            f"transitions ({planning['updates_per_transition']:.0f} per step), model error "
+            f"{planning['model_error']:.4f} (scaled RMS), from /ibrl/planner/stats in the bag"
+        )
+    else:
+        console.print("[yellow]  planning: no /ibrl/planner/stats message in the bag")
 
     console.rule("[bold]2/3 evaluating the learned policy (greedy, headless)")
     from ibrl_controller.controller import ControllerCore, load_controller_config
     from ibrl_controller.evaluation import evaluate
     from ibrl_controller.learner import IBRLLearner
 
-    core = ControllerCore(load_controller_config(DEFAULT_CONTROLLER_CONFIG, {"mode": "evaluate"}),
+    core = ControllerCore(load_controller_config(DEMO_CONTROLLER_CONFIG, {"mode": "evaluate"}),
                           IBRLLearner.load(run_dir / "learner.npz"))  # fmt: skip
     cells = evaluate(core, [args.track], [args.speed], trials=3,
                      config=SimConfig(max_trial_time=args.trial_time))  # fmt: skip

@@ -99,7 +99,6 @@ def save_learner(agent: IBRLLearner, path: str | Path) -> None:
             "value_version": q.value_version,
             "structure_version": q.structure_version,
             "backup_parity": q._backup_parity,
-            "reward_range": [float(q.reward_low), float(q.reward_high)],
         },
         "values": values,
     }
@@ -194,7 +193,6 @@ def load_learner(path: str | Path) -> IBRLLearner:
             int(qm["structure_version"]) + 1,
         )  # cached neighbour sets are recomputed (exactly)
         q._backup_parity = int(qm["backup_parity"])
-        q.reward_low, q.reward_high = (float(v) for v in qm.get("reward_range", (np.inf, -np.inf)))
         agent.t, agent.episode = int(ag["t"]), int(ag["episode"])
         bg = getattr(np.random, ag["rng_kind"])()
         bg.state = ag["rng"]

@@ -27,8 +27,9 @@ class LearnerConfig:
     # --- Q-learning (Figure 1, Eq. 1-2) ---
     gamma: float = 0.99  # discount factor, per step
     value_estimator: str = "double"  # single | double | clipped  (remedy for over-estimation)
-    clip_values: bool = True  # keep stored values within what the observed rewards allow
-    reward_max: float = float("inf")  # the task's reward bound (values never above its return)
+    clip_values: bool = True  # keep stored values within the returns reward_min/max allow
+    reward_min: float = float("-inf")  # the task's smallest reward (-inf: unbounded)
+    reward_max: float = float("inf")  # the task's largest reward (inf: unbounded)
 
     # --- alpha(t): learning rate schedule, Eq. 2 ---
     alpha_schedule: str = "constant"  # constant | exponential | harmonic
@@ -108,7 +109,7 @@ class LearnerConfig:
                 if isinstance(v, bool) or not isinstance(v, int | float):
                     raise ConfigError(f"{f.name}={v!r}: must be a number")
                 setattr(self, f.name, float(v))
-                if f.name != "reward_max":  # the only float that may be unbounded (+inf)
+                if f.name not in ("reward_min", "reward_max"):  # these may be unbounded
                     need(math.isfinite(float(v)), f.name, "must be finite")
             elif f.type in ("int", int):
                 if isinstance(v, bool) or not (isinstance(v, int) or float(v).is_integer()):
@@ -169,6 +170,8 @@ class LearnerConfig:
         need(isinstance(self.clip_values, bool), "clip_values", "must be true or false")
         need(not math.isnan(self.reward_max) and self.reward_max > -math.inf, "reward_max",
              "must be a number or .inf (no bound)")
+        need(not math.isnan(self.reward_min) and self.reward_min <= self.reward_max,
+             "reward_min", "must be a number <= reward_max (-.inf: no bound)")
         need(0.0 <= self.tau_d < self.tau_k, "tau_d", "must be in [0, tau_k)")
         need(self.store_error_threshold >= 0.0, "store_error_threshold", "must be >= 0")
         need(self.max_instances >= 2, "max_instances", "must be >= 2")

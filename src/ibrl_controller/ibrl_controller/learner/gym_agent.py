@@ -15,8 +15,14 @@ from .ibrl import IBRLLearner
 
 
 class IBRLAgent:
-    def __init__(self, learner: IBRLLearner) -> None:
+    """The learner on a Gymnasium env. ``planner`` (optional, e.g. a
+    ibrl_controller.planning.Planner on this learner) observes every real transition and plans
+    after it, as the controller's spare time would (Figure 2)."""
+
+    def __init__(self, learner: IBRLLearner, planner=None) -> None:
         self.learner = learner
+        self.planner = planner
+        self.steps = 0  # environment steps taken while learning
 
     @classmethod
     def from_env(cls, env, config: LearnerConfig | dict | None = None, seed: int = 0) -> IBRLAgent:
@@ -57,16 +63,24 @@ class IBRLAgent:
         else:
             action = ag.act(obs)
         while True:
+            prev = obs
             obs, reward, terminated, truncated, _ = env.step(action.reshape(shape))
             obs = np.asarray(obs, float).reshape(-1)
             total += float(reward)
             steps += 1
             cut = bool(truncated) or (max_steps is not None and steps >= max_steps)
             if learn:
+                self.steps += 1
+                a_taken = np.asarray(action, float).reshape(-1)
                 if terminated or cut:
                     ag.step(obs, reward, terminal=bool(terminated), truncated=not terminated)
+                    if self.planner is not None:
+                        self.planner.observe(prev, a_taken, float(reward), obs, bool(terminated))
                     return total
                 action = ag.step(obs, reward)
+                if self.planner is not None:  # the controller's order: act, observe, plan
+                    self.planner.observe(prev, a_taken, float(reward), obs, False)
+                    self.planner.plan()
             else:
                 if terminated or cut:
                     return total
@@ -75,18 +89,26 @@ class IBRLAgent:
     def train(
         self,
         env,
-        episodes: int,
+        episodes: int | None = None,
         seed: int | None = 0,
         callback: Callable[[int, float], None] | None = None,
         max_steps: int | None = None,
+        steps: int | None = None,
     ) -> list[float]:
-        """Learn for ``episodes`` episodes (episode i reset with seed + i); returns returns."""
-        returns = []
-        for i in range(episodes):
+        """Learn for ``episodes`` episodes, or until ``steps`` environment steps (the episode
+        under way is finished); episode i resets with seed + i. Returns the episodes' returns."""
+        if (episodes is None) == (steps is None):
+            raise ValueError("train: give exactly one of episodes= and steps=")
+        if (episodes is not None and episodes < 0) or (steps is not None and steps < 0):
+            raise ValueError("train: episodes and steps must be >= 0")
+        returns, start = [], self.steps
+        i = 0
+        while (i < episodes) if episodes is not None else (self.steps - start < steps):
             ret = self.run_episode(env, None if seed is None else seed + i, True, max_steps)
             returns.append(ret)
             if callback is not None:
                 callback(i, ret)
+            i += 1
         return returns
 
     def evaluate(

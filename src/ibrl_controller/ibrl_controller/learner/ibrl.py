@@ -123,8 +123,6 @@ class IBRLLearner:
         q.stamp = self.t
         if q.scaler.observe(state):  # running scale frozen now: re-index every instance
             q.reindex()
-        if self._prev is not None:
-            q.observe_reward(reward)
         if terminal:
             if self._prev is not None:
                 self._learn(reward)

@@ -52,17 +52,6 @@ def check_scalar(name: str, value) -> float:
     return v
 
 
-def value_range(reward_low: float, reward_high: float, gamma: float,
-                reward_max: float = np.inf) -> tuple[float, float]:
-    """The returns rewards in [reward_low, min(reward_high, reward_max)] allow, episodic or not:
-    [min(r_lo, r_lo / (1 - gamma)), max(r_hi, r_hi / (1 - gamma))]; (-inf, inf) before any
-    reward was seen."""
-    if not np.isfinite(reward_low):
-        return -np.inf, np.inf
-    hi = min(reward_high, reward_max)
-    return (min(reward_low, reward_low / (1.0 - gamma)), max(hi, hi / (1.0 - gamma)))
-
-
 @dataclass(frozen=True)
 class InstanceView:
     """A copy of the stored instances: slot ids, inputs x = [s, a], values (n_tables, n)."""
@@ -130,26 +119,23 @@ class QFunction:
         self.z_epoch = 0  # bumped when every z changes (re-index): cached candidates expire
         self._listeners: list[Listener] = []
         self._backup_parity = 0
-        # observed reward range: stored values are kept within what it allows (value_bounds)
-        self.reward_low, self.reward_high = np.inf, -np.inf
 
     # ------------------------------------------------------------------ coordinates
-    def observe_reward(self, r: float) -> None:
-        """A real reward: widens the observed range that value_bounds derives from."""
-        self.reward_low, self.reward_high = min(self.reward_low, r), max(self.reward_high, r)
-
     def value_bounds(self) -> tuple[float, float]:
-        """Returns the observed rewards allow: [min(r_lo, r_lo/(1-gamma)), max(r_hi,
-        r_hi/(1-gamma))], r_hi at most cfg.reward_max (the task's bound); (-inf, inf) before
-        any reward or with cfg.clip_values off."""
+        """The returns the task's reward bounds allow (cfg.reward_min, cfg.reward_max, given:
+        bounds estimated from the rewards seen so far would be too tight early and clip
+        values the wrong way); (-inf, inf) where unbounded or with cfg.clip_values off."""
         if not self.cfg.clip_values:
             return -np.inf, np.inf
-        return value_range(self.reward_low, self.reward_high, self.cfg.gamma, self.cfg.reward_max)
+        lo, hi = self.cfg.reward_min, self.cfg.reward_max
+        g = self.cfg.gamma
+        return (min(lo, lo / (1.0 - g)) if np.isfinite(lo) else -np.inf,
+                max(hi, hi / (1.0 - g)) if np.isfinite(hi) else np.inf)
 
     def _clip_values(self, slots: np.ndarray) -> None:
         """Keep the values of `slots` inside value_bounds (every table)."""
         lo, hi = self.value_bounds()
-        if np.isfinite(lo) and len(slots):
+        if (lo > -np.inf or hi < np.inf) and len(slots):
             q = self.memory.q
             q[:, slots] = np.minimum(np.maximum(q[:, slots], lo), hi)
 

@@ -15,7 +15,9 @@ is a sparse row-times-vector product. A backup of row i moves its stored value,
 Q_{t,i} += alpha delta_{t,i}: kernel regression is an averager (Gordon 1995), so these backups
 contract to one fixed point. One batch computes every row's delta (the priorities, exact for
 the cached matrix), backs up the ``batch_size`` rows of largest |delta| (priorities decide what
-is backed up first), and alternates the tables. The double estimator is van Hasselt's pairing:
+is backed up first), and alternates the tables. A batch is batch_size rows, or 1 % of them in a
+larger memory (the pass over every row then costs as much as the backups it chooses). The
+double estimator is van Hasselt's pairing:
 table t selects a*_t, the other table evaluates it ("clipped": the min of the tables evaluates).
 
 The expensive part is the argsup. It is cached per row and re-searched by priority
@@ -34,7 +36,8 @@ import numpy as np
 
 from ibrl_controller.learner._jit import njit
 from ibrl_controller.learner.kernel import table_value
-from ibrl_controller.learner.qfunction import value_range
+
+from .propagation import target_bounds
 
 _UNSUPPORTED = np.nan  # delta of a row whose successor has no instance near it (skipped)
 
@@ -196,14 +199,17 @@ class KernelSweep:
             self.stale[:, slots] |= moved & old
 
     # ------------------------------------------------------------------ the argsup cache
-    def refresh(self, slots: np.ndarray, clock=None, deadline: float | None = None) -> None:
+    def refresh(self, slots: np.ndarray, clock=None, deadline: float | None = None) -> int:
         """Re-search the greedy successor action of each row (every table) and cache its
-        neighbour set; terminal rows need none. With a deadline: stop when clock() reaches it."""
+        neighbour set; terminal rows need none. With a deadline: stop when clock() reaches it.
+        Returns the rows re-searched."""
         q, mem = self.q, self.q.memory
         search = q.search
+        done = 0
         for i in np.asarray(slots, np.int64).tolist():
             if deadline is not None and clock() >= deadline:
-                return
+                return done
+            done += 1
             s2 = self.next_state[i]
             cand = search.candidates(s2)
             for t in range(q.n_tables):
@@ -218,6 +224,7 @@ class KernelSweep:
                 self.searched_at[t, i] = self.stats.batches
                 self.searched_state[t, i] = s2
             self.stats.refreshes += 1
+        return done
 
     def refresh_order(self, ids: np.ndarray, n: int) -> np.ndarray:
         """The n rows whose argsup cache most needs a re-search: never searched, then stale,
@@ -248,9 +255,8 @@ class KernelSweep:
         return t, (1 - t) if self.learner.cfg.value_estimator == "double" else -2
 
     def bounds(self) -> tuple[float, float]:
-        """Values the model's observed rewards allow (qfunction.value_range)."""
-        m = self.model
-        return value_range(m.reward_low, m.reward_high, self.learner.cfg.gamma, m.reward_max)
+        """The values planned targets are clipped to (propagation.target_bounds)."""
+        return target_bounds(self.model, self.learner.cfg.gamma)
 
     @property
     def alpha(self) -> float:
@@ -267,9 +273,11 @@ class KernelSweep:
                        stale)  # fmt: skip
         return out, stale
 
-    def batch(self, ids: np.ndarray) -> int:
-        """One batch: every row's delta for the next table, the batch_size largest backed up.
-        Rows not yet searched (non-terminal) are not backed up. Returns the backups done."""
+    def batch(self, ids: np.ndarray, limit: int | None = None) -> int:
+        """One batch: every row's delta for the next table, the largest backed up: at most
+        `limit`, else max(batch_size, 1 % of the rows) (a pass over every row costs O(rows),
+        so larger memories back up more rows per pass). Rows not yet searched (non-terminal)
+        are not backed up. Returns the backups done."""
         t, code = self._tables()
         d, stale = self.deltas(ids, t, code)
         ready = self.term[ids] | self.searched[t, ids]
@@ -285,7 +293,8 @@ class KernelSweep:
             return 0
         mag = np.abs(d)
         st.mean_abs_delta, st.max_abs_delta = float(mag.mean()), float(mag.max())
-        n = min(self.batch_size, len(rows))
+        n = max(self.batch_size, len(rows) // 100)
+        n = min(n if limit is None else min(n, limit), len(rows))
         top = np.argpartition(-mag, n - 1)[:n] if n < len(rows) else np.arange(len(rows))
         top = top[mag[top] > 0.0]
         if len(top) == 0:
@@ -304,17 +313,20 @@ class KernelSweep:
         done = 0
         if deadline is None:
             self.refresh(self.refresh_order(ids, self.refreshes))
-            while done < backups and (n := self.batch(ids)) > 0:
+            while done < backups and (n := self.batch(ids, backups - done)) > 0:
                 done += n
             return done
         batch_cost = 0.0
         while clock() < deadline:
-            self.refresh(self.refresh_order(ids, self.refreshes), clock, deadline)
+            searched = self.refresh(self.refresh_order(ids, self.refreshes), clock, deadline)
             t0 = clock()
             if t0 + batch_cost >= deadline:  # a batch would overrun the slice
                 break
-            done += self.batch(ids)
+            n = self.batch(ids)
             batch_cost = clock() - t0
+            done += n
+            if n == 0 and searched == 0:  # nothing left to do in this slice
+                break
         return done
 
     def queue_length(self, min_priority: float) -> int:

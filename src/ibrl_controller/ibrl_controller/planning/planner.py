@@ -283,7 +283,6 @@ class Planner:
             return False
         s, a, s2 = (np.asarray(v, dtype=float).copy() for v in (s, a, s2))
         self.model.observe(s, a, float(r), s2, bool(terminal))
-        self.q.observe_reward(float(r))  # planned values obey the same bounds as learned ones
         self.successors.tick()
         if self.sweep is not None:
             self.sweep.tick()

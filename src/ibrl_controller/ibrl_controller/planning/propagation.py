@@ -22,7 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ibrl_controller.learner.qfunction import value_range
+
+def target_bounds(model, gamma: float) -> tuple[float, float]:
+    """The returns the model's observed rewards allow, its reward above reward_max never:
+    [min(r_lo, r_lo / (1 - gamma)), max(r_hi, r_hi / (1 - gamma))], r_hi = min(observed,
+    reward_max); (-inf, inf) before any reward was observed. Planned targets are clipped to it."""
+    if not np.isfinite(model.reward_low):
+        return -np.inf, np.inf
+    lo, hi = model.reward_low, min(model.reward_high, model.reward_max)
+    return min(lo, lo / (1.0 - gamma)), max(hi, hi / (1.0 - gamma))
 
 
 @dataclass
@@ -63,8 +71,7 @@ class ValuePropagation:
         return t, (1 - t) if self.learner.cfg.value_estimator == "double" else "min"
 
     def bounds(self) -> tuple[float, float]:
-        m = self.model
-        return value_range(m.reward_low, m.reward_high, self.learner.cfg.gamma, m.reward_max)
+        return target_bounds(self.model, self.learner.cfg.gamma)
 
     def greedy_value(self, s: np.ndarray, table, other) -> tuple[float, np.ndarray, bool]:
         """max_a Q(s, a) (selected with `table`, evaluated with `other`), the argsup, and
