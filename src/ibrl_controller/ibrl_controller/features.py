@@ -51,6 +51,17 @@ def _preview(i: int) -> Callable:
     return fn
 
 
+def _noise(i: int) -> Callable:
+    """Pure noise in [-1, 1], a hash of (trial, step, i): irrelevant to the task, the same for
+    the same trial and step (the automatic-dimension-weighting ablation, docs/results.md)."""
+
+    def fn(obs) -> float:
+        h = math.sin(12.9898 * obs.step + 78.233 * obs.trial + 37.719 * (i + 1)) * 43758.5453
+        return 2.0 * (h - math.floor(h)) - 1.0
+
+    return fn
+
+
 def _tracking(name: str) -> Callable:
     """A field of the observation's TrackingObservation (traffic scenarios, docs/traffic.md)."""
 
@@ -97,6 +108,12 @@ FEATURES: dict[str, Feature] = {
                 lambda o: _signed_sqrt(_lookahead(o, LOOKAHEAD_DISTANCE_COMPLEX))),
         Feature("steering_angle", "rad", (-0.1, 0.1), "actual road-wheel angle (actuator lag)",
                 lambda o: o.steering_angle),
+        *[
+            Feature(f"noise_{i}", "1", (-1.0, 1.0),
+                    "pure noise (a hash of trial and step): a dimension the learner should "
+                    "learn to ignore", _noise(i))
+            for i in range(8)
+        ],
         # vehicle tracking (docs/traffic.md)
         Feature("gap_error", "m", (-20.0, 20.0), "gap to the lead minus the desired gap "
                 "g0 + T v", _tracking("gap_error")),
