@@ -22,12 +22,19 @@ learner's share of the controller process's CPU per step; the rest is ROS and th
 the same trials once more with prioritized sweeping at config/planner.yaml's budget
 (PlanningController, as `--planner` composes it): steps/s and CPU per step.
 
-Prints figures; asserts nothing.
+Realtime with planning: the simulator at 10 Hz (dt 0.1), the controller node on the lane
+representation (config/ibrl_lane.yaml) and the planner node on its learner, composed in one
+single-threaded executor, planning in time mode until deadline_margin before the next state
+is due (until_next_state): latency p50 / p99 and backups per control step (targets: >= 1000
+backups per step, p99 <= 3 ms).
+
+Prints figures and a last JSON line; asserts nothing.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import sys
@@ -110,23 +117,46 @@ def bench_lockstep(args) -> dict:
     }
 
 
-def bench_realtime(args) -> dict:
+def lane_parameters():
+    """config/ibrl_lane.yaml as rclpy Parameters (the controller node's overrides)."""
+    from rclpy.parameter import Parameter
+
+    from ibrl_controller.controller import load_controller_params
+
+    params = load_controller_params(REPO / "config" / "ibrl_lane.yaml")
+    keep = {k: v for k, v in params.items() if k not in ("checkpoint_path", "load_checkpoint")}
+    return [Parameter(k, value=v) for k, v in keep.items()]
+
+
+def bench_realtime(args, dt: float = 0.05, planner: bool = False) -> dict:
+    """The simulator in realtime mode at 1/dt Hz, the controller node (and, with `planner`, the
+    planner node on its learner, time budget until the next state is due, the lane
+    representation) in this process; latencies state -> command, backups per control step."""
     import subprocess
 
     import numpy as np
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
 
     from ibrl_controller.controller_node import IBRLControllerNode
+    from ibrl_controller.planner_node import make_planner_node
     from ibrl_controller.stack import ros2_run_argv, ros_args
     from ros_harness import ros_env
 
     context = rclpy.Context()
     rclpy.init(context=context)
-    node = IBRLControllerNode(context=context)
+    node = IBRLControllerNode(context=context,
+                              parameter_overrides=lane_parameters() if planner else [])  # fmt: skip
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    sim_params = {"mode": "realtime", "dt": 0.05, "track": args.track, "speed": args.speed,
+    pnode = None
+    if planner:
+        pnode = make_planner_node(node.core.learner, context=context, parameter_overrides=[
+            Parameter("budget_mode", value="time"), Parameter("until_next_state", value=True),
+            Parameter("reward_max", value=0.0)])  # fmt: skip
+        executor.add_node(pnode)
+    sim_params = {"mode": "realtime", "dt": dt, "track": args.track, "speed": args.speed,
                   "max_trial_time": args.trial_time, "seed": args.seed}  # fmt: skip
     sim = subprocess.Popen(
         ros2_run_argv("highway_sim", "highway_sim_node") + ros_args(None, sim_params),
@@ -137,13 +167,21 @@ def bench_realtime(args) -> dict:
         while not node.latencies and time.monotonic() < deadline:  # discovery
             executor.spin_once(timeout_sec=0.05)
         node.latencies.clear()
+        p0 = (pnode.planner.stats.updates, pnode.planner.stats.transitions) if pnode else (0, 0)
         end = time.monotonic() + args.realtime_seconds
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         lat = np.array(node.latencies) * 1e3
+        backups = 0.0
+        if pnode is not None:
+            st = pnode.planner.stats
+            backups = (st.updates - p0[0]) / max(st.transitions - p0[1], 1)
     finally:
         sim.send_signal(2)
         sim.wait(timeout=10)
+        if pnode is not None:
+            executor.remove_node(pnode)
+            pnode.destroy_node()
         executor.remove_node(node)
         node.destroy_node()
         executor.shutdown()
@@ -151,7 +189,8 @@ def bench_realtime(args) -> dict:
     if not len(lat):
         raise SystemExit("realtime: no command was published")
     return {"n": len(lat), "p50": float(np.percentile(lat, 50)),
-            "p99": float(np.percentile(lat, 99)), "max": float(lat.max())}  # fmt: skip
+            "p99": float(np.percentile(lat, 99)), "max": float(lat.max()),
+            "backups_per_step": backups}  # fmt: skip
 
 
 def bench_headless_planning(args) -> dict:
@@ -226,50 +265,68 @@ def main() -> None:
     parser.add_argument("--realtime-seconds", type=float, default=10.0)
     parser.add_argument("--skip-realtime", action="store_true")
     parser.add_argument("--skip-headless", action="store_true")
+    parser.add_argument("--skip-lockstep", action="store_true")
     args = parser.parse_args()
     isolate()
     print(
         f"cores: {os.cpu_count()}, load average: {os.getloadavg()[0]:.1f}; task {args.track} "
         f"at {args.speed:g} m/s, trials of at most {args.trial_time:g} s, learning on\n"
     )
-    rows = []
-    ls = bench_lockstep(args)
-    cpu = ls["cpu_ms"]
-    mark = "ok" if ls["steps_per_s"] >= TARGET else "MISSED"
-    rows.append(("lockstep, 2 processes (DDS)", f"{ls['steps_per_s']:,.0f} steps/s",
-                 f">= {TARGET:.0f}: {mark}"))  # fmt: skip
+    rows, headline = [], {}
+    ls = hl = None
+    if not args.skip_lockstep:
+        ls = bench_lockstep(args)
+        mark = "ok" if ls["steps_per_s"] >= TARGET else "MISSED"
+        rows.append(("lockstep, 2 processes (DDS)", f"{ls['steps_per_s']:,.0f} steps/s",
+                     f">= {TARGET:.0f}: {mark}"))  # fmt: skip
+        headline["lockstep_steps_per_s"] = round(ls["steps_per_s"])
     if not args.skip_headless:
         hl = bench_headless(args)
         rows.append(("headless training (no ROS)", f"{hl['steps_per_s']:,.0f} steps/s", "-"))
         hp = bench_headless_planning(args)
         rows.append((f"headless training + {hp['strategy']} (config/planner.yaml budget)",
                      f"{hp['steps_per_s']:,.0f} steps/s ({hp['cpu_ms']:.2f} ms CPU/step)", "-"))
+        headline["headless_planning_cpu_ms_per_step"] = round(hp["cpu_ms"], 3)
     if not args.skip_realtime:
         rt = bench_realtime(args)
         figure = (
             f"p50 {rt['p50']:.2f} ms, p99 {rt['p99']:.2f} ms (max {rt['max']:.2f}, n={rt['n']})"
         )
         rows.append(("realtime 20 Hz: state -> command", figure, "-"))
+        rp = bench_realtime(args, dt=0.1, planner=True)
+        ok = rp["backups_per_step"] >= 1000 and rp["p99"] <= 3.0
+        rows.append(("realtime 10 Hz, lane state + planner until the next state: "
+                     "state -> command", f"p50 {rp['p50']:.2f} ms, p99 {rp['p99']:.2f} ms "
+                     f"(max {rp['max']:.2f}, n={rp['n']}); {rp['backups_per_step']:.0f} backups "
+                     "per control step", f">= 1000 backups, p99 <= 3 ms: "
+                     f"{'ok' if ok else 'MISSED'}"))  # fmt: skip
+        headline.update({"realtime_20hz_p99_ms": round(rt["p99"], 3),
+                         "realtime_10hz_planner_p99_ms": round(rp["p99"], 3),
+                         "realtime_10hz_backups_per_step": round(rp["backups_per_step"])})
     print("| measurement | figure | target |\n|---|---|---|")
     for row in rows:
         print("| " + " | ".join(row) + " |")
-    ctrl, sim = cpu.get("controller", float("nan")), cpu.get("sim", float("nan"))
-    print(
-        f"\nlockstep: {ls['steps']} steps in {ls['trials']} trials, {ls['instances']} "
-        f"instances at the end; mean wall time of ControllerCore.step (from /ibrl/stats) "
-        f"{ls['learner_ms']:.2f} ms"
-    )
-    print(f"CPU per step: controller process {ctrl:.2f} ms, simulator process {sim:.2f} ms")
-    if not args.skip_headless:
-        learner = hl["learner_cpu_ms"]
+    if ls is not None:
+        cpu = ls["cpu_ms"]
+        ctrl, sim = cpu.get("controller", float("nan")), cpu.get("sim", float("nan"))
         print(
-            f"headless, same seed and trials ({hl['steps']} steps, {hl['instances']} instances): "
-            f"ControllerCore.step (features + learner + command) {learner:.2f} ms CPU per step"
+            f"\nlockstep: {ls['steps']} steps in {ls['trials']} trials, {ls['instances']} "
+            f"instances at the end; mean wall time of ControllerCore.step (from /ibrl/stats) "
+            f"{ls['learner_ms']:.2f} ms"
         )
-        print(
-            f"split of the controller process: learner {learner:.2f} ms, ROS + node "
-            f"{ctrl - learner:.2f} ms per step ({100 * learner / ctrl:.0f}% learner)"
-        )
+        print(f"CPU per step: controller process {ctrl:.2f} ms, simulator process {sim:.2f} ms")
+        if hl is not None:
+            learner = hl["learner_cpu_ms"]
+            print(
+                f"headless, same seed and trials ({hl['steps']} steps, {hl['instances']} "
+                f"instances): ControllerCore.step (features + learner + command) {learner:.2f} "
+                "ms CPU per step"
+            )
+            print(
+                f"split of the controller process: learner {learner:.2f} ms, ROS + node "
+                f"{ctrl - learner:.2f} ms per step ({100 * learner / ctrl:.0f}% learner)"
+            )
+    print(json.dumps(headline))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,8 @@ planner_node:
     stale_distance: 0.25      # batched: successor move [kernel units] that marks its argsup stale
     reward_max: 0.0           # the task's reward bound (lane following: every reward <= 0)
     budget_time: 0.005        # [s] planning slice per control step (budget_mode time)
+    until_next_state: false   # budget_mode time: plan until deadline_margin before the next state is due
+    deadline_margin: 0.005    # [s] until_next_state: stop this long before the next state
     stats_period: 10          # [transitions] publish /ibrl/planner/stats every N
     features: ["lateral_offset", "heading_error", "curvature", "preview_curvature_2"]
     # strategy knobs

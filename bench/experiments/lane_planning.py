@@ -121,8 +121,8 @@ def one_run(job) -> dict:
     return out
 
 
-def summarise(runs: list[dict]) -> str:
-    """Markdown table: per budget, mean and 95 % t-band over seeds."""
+def summarise(runs: list[dict], label: str = "") -> str:
+    """Markdown table: per budget, mean and 95 % t-band over seeds (rows named `label` too)."""
     from scipy import stats
 
     def band(v):
@@ -132,10 +132,10 @@ def summarise(runs: list[dict]) -> str:
         h = stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v))
         return f"{v.mean():.3g} ± {h:.2g}"
 
-    lines = ["| backups / step | seeds | greedy cost / hand-coded | greedy completed | "
+    lines = ["| run | backups / step | seeds | greedy cost / hand-coded | greedy completed | "
              "last 10 training trials: cost / hand-coded | off-road training trials | "
              "steering RMS change (learned / hand-coded) [mrad] | instances | CPU per step [ms] |",
-             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+             "|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for b in sorted({r["backups"] for r in runs}):
         rs = [r for r in runs if r["backups"] == b]
         g = [np.mean([e["reward"] for e in r["eval"]])
@@ -149,8 +149,9 @@ def summarise(runs: list[dict]) -> str:
         smh = [np.mean([e["smooth_handcoded"] for e in r["eval"]]) * 1e3 for r in rs]
         inst = [r["trials"][-1]["instances"] for r in rs]
         cpu = [r["train_cpu"] / r["steps"] * 1e3 for r in rs]
-        lines.append(f"| {b} | {len(rs)} | {band(g)} | {done}/{n_ev} | {band(last)} | {off} | "
-                     f"{band(sm)} / {band(smh)} | {band(inst)} | {band(cpu)} |")  # fmt: skip
+        lines.append(f"| {label} | {b} | {len(rs)} | {band(g)} | {done}/{n_ev} | {band(last)} | "
+                     f"{off} | {band(sm)} / {band(smh)} | {band(inst)} | "
+                     f"{band(cpu)} |")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -169,10 +170,13 @@ def main() -> None:
     ap.add_argument("-P", "--planner-param", action="append", default=[], help="planner NAME=VALUE")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "lane_planning.json"))
-    ap.add_argument("--table", metavar="JSON", help="only print the table of a saved run")
+    ap.add_argument("--table", metavar="JSON", nargs="+",
+                    help="only print the table of saved runs (one row group per file)")
     args = ap.parse_args()
     if args.table:
-        print(summarise(json.loads(Path(args.table).read_text())["runs"]))
+        tables = [summarise(json.loads(Path(f).read_text())["runs"], Path(f).stem).splitlines()
+                  for f in args.table]  # fmt: skip
+        print("\n".join(tables[0][:2] + [ln for t in tables for ln in t[2:]]))
         return
     jobs = [(s, b, args) for b in args.backups for s in args.seeds]
     out = Path(args.out)

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
+from collections import deque
 
 import numpy as np
 import rclpy
@@ -45,6 +47,9 @@ NODE_PARAMETERS = {
     "features": (list(LANE_FEATURES), "state feature names, in the controller's order"),
     "stats_period": (10, "[transitions] publish /ibrl/planner/stats every N transitions"),
     "load_checkpoint": ("", "standalone only: plan on the learner in this checkpoint"),
+    "until_next_state": (False, "budget_mode time: plan until deadline_margin before the next "
+                                "state is due (the measured transition period), not budget_time"),
+    "deadline_margin": (0.005, "[s] until_next_state: stop this long before the next state"),
 }
 
 
@@ -82,6 +87,7 @@ class PlannerNode(Node):
         self.pub_stats = self.create_publisher(PlannerStats, "/ibrl/planner/stats", STATE_QOS)
         self.create_subscription(Transition, "/ibrl/transition", self._on_transition, STATE_QOS)
         self._last_header = None
+        self._arrivals = _PeriodEstimate()
         self.get_logger().info(
             f"strategy {self.config.strategy}, budget {self.config.budget_mode} "
             f"({self.config.budget_updates} updates / {self.config.budget_time * 1e3:.1f} ms)"
@@ -90,6 +96,11 @@ class PlannerNode(Node):
     def _on_transition(self, msg: Transition) -> None:
         """One real transition: model update (Figure 2 (3)), then a planning slice (5)-(7)."""
         p = self.planner
+        period = self._arrivals.tick(time.monotonic())
+        if self.get_parameter("until_next_state").value and p.budget.cfg.mode == "time":
+            # the spare time: until shortly before the next state is due
+            margin = float(self.get_parameter("deadline_margin").value)
+            p.budget.cfg.time = max(0.0, period - margin) if period > 0 else 0.0
         ok = p.observe(np.asarray(msg.state), np.asarray(msg.action), msg.reward,
                        np.asarray(msg.next_state), msg.terminal)  # fmt: skip
         if not ok:
@@ -119,6 +130,21 @@ class PlannerNode(Node):
     def destroy_node(self) -> None:
         self.planner.close()  # detach from the shared learner first
         super().destroy_node()
+
+
+class _PeriodEstimate:
+    """The period of the transitions (= of the control steps), a running median of the last
+    intervals: robust to the gap between two trials."""
+
+    def __init__(self, window: int = 15) -> None:
+        self.intervals: deque[float] = deque(maxlen=window)
+        self.last: float | None = None
+
+    def tick(self, now: float) -> float:
+        if self.last is not None:
+            self.intervals.append(now - self.last)
+        self.last = now
+        return float(np.median(self.intervals)) if self.intervals else 0.0
 
 
 def make_planner_node(learner: IBRLLearner, **kwargs) -> PlannerNode:
