@@ -29,17 +29,7 @@ for _pkg in ("ibrl_controller", "highway_sim"):
         sys.path.insert(0, str(ROOT / "src" / _pkg))
 
 import numpy as np  # noqa: E402
-import yaml  # noqa: E402
-
-
-def _overrides(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"expected NAME=VALUE, got {item!r}")
-        out[name.strip()] = yaml.safe_load(value)
-    return out
+from figure4 import parse_overrides  # noqa: E402
 
 
 def build(seed: int, backups: int, args):
@@ -51,11 +41,11 @@ def build(seed: int, backups: int, args):
     )
     from ibrl_controller.planning import PlannerConfig, PlanningController
 
-    params = load_controller_params(args.config, _overrides(args.param))
+    params = load_controller_params(args.config, parse_overrides(args.param))
     core = ControllerCore(controller_config_from_params({**params, "seed": seed, "mode": "learn"}))
     if backups == 0:
         return core, core, None
-    pp = PlannerConfig.yaml_params(args.planner_config, _overrides(args.planner_param))
+    pp = PlannerConfig.yaml_params(args.planner_config, parse_overrides(args.planner_param))
     pc = PlannerConfig.from_dict({**pp, "seed": seed, "budget_updates": backups})
     ctl = PlanningController.build(core, pc)
     return ctl, core, ctl.planner
