@@ -15,21 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
 import time
 from multiprocessing import get_context
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-ROOT = Path(__file__).resolve().parents[2]
-for _pkg in ("ibrl_controller", "highway_sim"):
-    if str(ROOT / "src" / _pkg) not in sys.path:
-        sys.path.insert(0, str(ROOT / "src" / _pkg))
-
-import numpy as np  # noqa: E402
-from figure4 import parse_overrides  # noqa: E402
+import numpy as np
+from figure4 import ROOT, parse_overrides  # (one thread per process, sys.path for the packages)
 
 
 def build(seed: int, backups: int, args):
