@@ -140,3 +140,22 @@ def test_workers_build_their_configuration_from_what_the_parent_read(tmp_path):
     bad = f4.parse_args(["--config", str(cfg)])
     with pytest.raises(ValueError, match="no_such_key"):
         f4.resolve_configs(bad)  # a bad file fails in the parent, before any worker starts
+
+
+def test_lane_planning_smoke_saves_each_run_and_prints_its_table(tmp_path):
+    """bench/experiments/lane_planning.py: two budgets x one seed of two short trials; the runs'
+    JSON is complete and --table reads it back."""
+    script = ROOT / "bench" / "experiments" / "lane_planning.py"
+    out = tmp_path / "lane.json"
+    args = [sys.executable, str(script), "--seeds", "0", "--trials", "2", "--trial-time", "3",
+            "--backups", "0", "50", "--workers", "1", "--eval-trials", "1", "--out", str(out)]
+    proc = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    runs = json.loads(out.read_text())["runs"]
+    assert sorted(r["backups"] for r in runs) == [0, 50]
+    assert all(len(r["trials"]) == 2 and len(r["eval"]) == 1 for r in runs)
+    planned = next(r for r in runs if r["backups"] == 50)
+    assert planned["planner_updates"] > 0 and planned["q_max"] <= 0.0  # reward_max 0
+    table = subprocess.run([sys.executable, str(script), "--table", str(out)],
+                           capture_output=True, text=True, timeout=120, cwd=ROOT)  # fmt: skip
+    assert table.returncode == 0 and "| lane | 50 | 1 |" in table.stdout
