@@ -241,6 +241,7 @@ def test_batched_sweep_kernel_equals_its_reference():
     alive = rng.random(n) < 0.85
     qtab = rng.normal(-1.0, 1.0, (T, n))
     reward, term = rng.uniform(-1.0, 0.0, n), rng.random(n) < 0.2
+    reward[:3] = np.nan  # non-finite model predictions: skipped
     rows = np.flatnonzero(alive)
     for t, code in ((0, 1), (1, 0), (0, -2), (1, -1)):
         for w0, support in ((0.0, True), (0.3, False)):

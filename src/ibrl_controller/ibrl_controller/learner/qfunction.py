@@ -52,6 +52,14 @@ def check_scalar(name: str, value) -> float:
     return v
 
 
+def return_range(reward_low: float, reward_high: float, gamma: float) -> tuple[float, float]:
+    """The returns of episodes whose every reward lies in [reward_low, reward_high], ending at
+    any step: [min(lo, lo / (1 - gamma)), max(hi, hi / (1 - gamma))]; an infinite end stays."""
+    lo = min(reward_low, reward_low / (1.0 - gamma)) if np.isfinite(reward_low) else -np.inf
+    hi = max(reward_high, reward_high / (1.0 - gamma)) if np.isfinite(reward_high) else np.inf
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class InstanceView:
     """A copy of the stored instances: slot ids, inputs x = [s, a], values (n_tables, n)."""
@@ -119,22 +127,21 @@ class QFunction:
         self.z_epoch = 0  # bumped when every z changes (re-index): cached candidates expire
         self._listeners: list[Listener] = []
         self._backup_parity = 0
+        self._value_bounds = (
+            return_range(cfg.reward_min, cfg.reward_max, cfg.gamma)
+            if cfg.clip_values else (-np.inf, np.inf)
+        )  # fmt: skip
 
-    # ------------------------------------------------------------------ coordinates
+    # ------------------------------------------------------------------ value bounds
     def value_bounds(self) -> tuple[float, float]:
         """The returns the task's reward bounds allow (cfg.reward_min, cfg.reward_max, given:
         bounds estimated from the rewards seen so far would be too tight early and clip
         values the wrong way); (-inf, inf) where unbounded or with cfg.clip_values off."""
-        if not self.cfg.clip_values:
-            return -np.inf, np.inf
-        lo, hi = self.cfg.reward_min, self.cfg.reward_max
-        g = self.cfg.gamma
-        return (min(lo, lo / (1.0 - g)) if np.isfinite(lo) else -np.inf,
-                max(hi, hi / (1.0 - g)) if np.isfinite(hi) else np.inf)
+        return self._value_bounds
 
     def _clip_values(self, slots: np.ndarray) -> None:
         """Keep the values of `slots` inside value_bounds (every table)."""
-        lo, hi = self.value_bounds()
+        lo, hi = self._value_bounds
         if (lo > -np.inf or hi < np.inf) and len(slots):
             q = self.memory.q
             q[:, slots] = np.minimum(np.maximum(q[:, slots], lo), hi)

@@ -39,7 +39,21 @@ from ibrl_controller.learner.kernel import table_value
 
 from .propagation import target_bounds
 
-_UNSUPPORTED = np.nan  # delta of a row whose successor has no instance near it (skipped)
+# per-slot arrays: (name, one per value table, trailing shape "k" | "ds" | none, dtype, fill)
+_SLOT_ARRAYS = (
+    ("row_birth", False, None, np.int64, -1),  # the instance the row was predicted for
+    ("next_state", False, "ds", np.float64, 0.0),
+    ("reward", False, None, np.float64, 0.0),  # NaN: a non-finite prediction, never backed up
+    ("term", False, None, bool, False),
+    ("nb_ids", True, "k", np.int64, -1),  # the cached neighbours of (s'_i, a*_{t,i})
+    ("nb_w", True, "k", np.float64, 0.0),
+    ("nb_birth", True, "k", np.int64, 0),
+    ("searched", True, None, bool, False),  # a cached argsup exists
+    ("stale", True, None, bool, False),
+    ("searched_at", True, None, np.int64, 0),  # batch count of the last search
+    ("searched_state", True, "ds", np.float64, 0.0),  # s'_i the cache was searched at
+    ("last_delta", True, None, np.float64, 0.0),
+)
 
 
 @dataclass
@@ -59,11 +73,15 @@ class SweepStats:
 def _deltas_kernel(rows, reward, term, nb_ids, nb_w, nb_birth, qtab, t, code, alive, birth,
                    w0, q0, gamma, lo, hi, require_support, out, stale):  # fmt: skip
     """delta_{t,i} for every row (see the module docstring); NaN where a row is skipped (no
-    valid neighbour and require_support); stale[r] set where a cached neighbour has died."""
+    valid neighbour and require_support, or a NaN reward: a non-finite model prediction);
+    stale[r] set where a cached neighbour has died."""
     k = nb_ids.shape[2]
     for r in range(len(rows)):
         i = rows[r]
         target = reward[i]
+        if not np.isfinite(target):
+            out[r] = np.nan
+            continue
         if not term[i]:
             acc, tot, n = 0.0, w0, 0
             for c in range(k):
@@ -102,7 +120,7 @@ def deltas_reference(rows, reward, term, nb_ids, nb_w, nb_birth, qtab, t, code, 
     out = np.clip(target, lo, hi) - qtab[t, rows]
     skip = ~term[rows] & (live.sum(1) == 0) & (require_support | (tot <= 0))
     out[skip] = np.nan
-    stale = (valid & ~live).any(1) & ~term[rows]
+    stale = (valid & ~live).any(1) & ~term[rows] & np.isfinite(reward[rows])
     return out, stale
 
 
@@ -128,37 +146,22 @@ class KernelSweep:
 
     # ------------------------------------------------------------------ storage by slot
     def _alloc(self, cap: int) -> None:
+        """The per-slot arrays (_SLOT_ARRAYS) for `cap` slots, keeping what the old ones held."""
         T, k, ds = self.q.n_tables, self.q.cfg.k_neighbours, self.q.state_dim
-        old = None if self._cap == 0 else self.__dict__.copy()
-        self.row_birth = np.full(cap, -1, np.int64)  # the instance the row was predicted for
-        self.next_state = np.zeros((cap, ds))
-        self.reward = np.zeros(cap)
-        self.term = np.zeros(cap, bool)
-        self.nb_ids = np.full((T, cap, k), -1, np.int64)
-        self.nb_w = np.zeros((T, cap, k))
-        self.nb_birth = np.zeros((T, cap, k), np.int64)
-        self.searched = np.zeros((T, cap), bool)  # a cached argsup exists
-        self.stale = np.zeros((T, cap), bool)
-        self.searched_at = np.zeros((T, cap), np.int64)  # batch count of the last search
-        self.searched_state = np.zeros((T, cap, ds))  # s'_i the cache was searched at
-        self.last_delta = np.zeros((T, cap))
-        if old is not None:
-            n = old["_cap"]
-            for name in ("row_birth", "next_state", "reward", "term"):
-                getattr(self, name)[:n] = old[name]
-            for name in ("nb_ids", "nb_w", "nb_birth", "searched", "stale", "searched_at",
-                         "searched_state", "last_delta"):  # fmt: skip
-                getattr(self, name)[:, :n] = old[name]
+        tail = {None: (), "k": (k,), "ds": (ds,)}
+        for name, per_table, trailing, dtype, fill in _SLOT_ARRAYS:
+            new = np.full(((T,) if per_table else ()) + (cap,) + tail[trailing], fill, dtype)
+            if self._cap:
+                old = getattr(self, name)
+                keep = (slice(None), slice(0, self._cap)) if per_table else slice(0, self._cap)
+                new[keep] = old
+            setattr(self, name, new)
         self._cap = cap
 
     # ------------------------------------------------------------------ model side
     def tick(self) -> None:
         """A real transition updated the model."""
         self._observations += 1
-
-    def _scaled_state(self, S: np.ndarray) -> np.ndarray:
-        """States in the state part of the kernel coordinates (distances in kernel units)."""
-        return self.q.search.state_part_batch(S)
 
     def sync(self) -> np.ndarray:
         """Rows for the alive instances: new ones predicted, all re-predicted when due, caches
@@ -183,7 +186,7 @@ class KernelSweep:
         x = mem.x[slots]
         S2, R, T = self.model.predict(x[:, :ds], x[:, ds:])
         bad = ~np.all(np.isfinite(S2), axis=1) | ~np.isfinite(R)
-        S2[bad], R[bad], T[bad] = x[bad, :ds], 0.0, True  # never bootstrapped from
+        S2[bad], R[bad], T[bad] = x[bad, :ds], np.nan, True  # skipped by every batch
         new = self.row_birth[slots] != mem.birth[slots]
         self.row_birth[slots] = mem.birth[slots]
         self.next_state[slots], self.term[slots] = S2, T
@@ -192,9 +195,9 @@ class KernelSweep:
         old = self.searched[:, slots]
         if old.any() and np.isfinite(self.stale_distance):
             moved = np.empty((q.n_tables, len(slots)), bool)
-            z_new = self._scaled_state(S2)
+            z_new = q.search.state_part_batch(S2)  # kernel units: the staleness is a distance
             for t in range(q.n_tables):
-                z_old = self._scaled_state(self.searched_state[t, slots])
+                z_old = q.search.state_part_batch(self.searched_state[t, slots])
                 moved[t] = np.sum((z_new - z_old) ** 2, axis=1) > self.stale_distance**2
             self.stale[:, slots] |= moved & old
 

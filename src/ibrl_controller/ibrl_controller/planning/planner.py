@@ -148,7 +148,7 @@ class PlannerStats:
     queue_length: int = 0
     model_error: float = 0.0
     budget_used: float = 0.0
-    skipped: int = 0  # simulated pairs without support (not backed up)
+    skipped: int = 0  # per-pair path: simulated pairs without support (the batched sweep: 0)
     slices: int = 0
     last_slice_time: float = 0.0  # [s]
     maintenance_pieces: int = 0  # deferred-work pieces run (index shards, model batches)

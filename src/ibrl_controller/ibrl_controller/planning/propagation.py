@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ibrl_controller.learner.qfunction import return_range
+
 
 def target_bounds(model, gamma: float) -> tuple[float, float]:
     """The returns the model's observed rewards allow, its reward above reward_max never:
@@ -29,8 +31,7 @@ def target_bounds(model, gamma: float) -> tuple[float, float]:
     reward_max); (-inf, inf) before any reward was observed. Planned targets are clipped to it."""
     if not np.isfinite(model.reward_low):
         return -np.inf, np.inf
-    lo, hi = model.reward_low, min(model.reward_high, model.reward_max)
-    return min(lo, lo / (1.0 - gamma)), max(hi, hi / (1.0 - gamma))
+    return return_range(model.reward_low, min(model.reward_high, model.reward_max), gamma)
 
 
 @dataclass
