@@ -98,7 +98,8 @@ def one_run(job) -> dict:
     out = dict(seed=seed, backups=backups, trials=rows, eval=ev, train_cpu=train_cpu,
                steps=int(sum(r["steps"] for r in rows)),
                q_max=float(vals.max()) if vals.size else 0.0,
-               planner_updates=int(planner.stats.updates) if planner else 0)  # fmt: skip
+               planner_updates=int(planner.stats.updates) if planner else 0,
+               relevant=core.learner.relevance.relevant.tolist())  # fmt: skip
     return out
 
 

@@ -60,6 +60,7 @@ def save_learner(agent: IBRLLearner, path: str | Path) -> None:
     _flatten("scaler", q.scaler.state_dict(), arrays, values)
     _flatten("metric", q.metric.state_dict(), arrays, values)
     _flatten("size_bound", q.size_bound.state_dict(), arrays, values)
+    _flatten("relevance", agent.relevance.state_dict(), arrays, values)
     prev = agent._prev
     st = agent.stats
     meta = {
@@ -186,6 +187,9 @@ def load_learner(path: str | Path) -> IBRLLearner:
         q.index.set_projection(q._projection(), q._state_block())
         q.index.load_state_dict(_collect("index", arrays, values))
         q.size_bound.load_state_dict(_collect("size_bound", arrays, values))
+        relevance = _collect("relevance", arrays, values)
+        if relevance:  # (absent from checkpoints written before relevance.py)
+            agent.relevance.load_state_dict(relevance)
         qm = meta["q"]
         q.stamp, q.alpha = int(qm["stamp"]), float(qm["alpha"])
         q.value_version, q.structure_version = (

@@ -77,6 +77,10 @@ class LearnerConfig:
     sigma_max_eig: float = 1e4  # ... after each commit (keeps Sigma SPD)
     metric_commit_every: int = 1000  # steps between folding Sigma updates into the tree
     metric_commit_tol: float = 0.02  # ... only if ||dSigma||/||Sigma|| exceeds this
+    relevance: bool = False  # ignore state variables that are no ancestor of the reward in a
+    relevance_t: float = 5.0  # linear model fitted online (an edge: |t| > relevance_t) ...
+    relevance_warmup: int = 500  # ... first estimated after this many transitions ...
+    relevance_every: int = 250  # ... then every this many (relevance.py)
     scaling: str = "auto"  # auto | ranges | running | none
     scaling_warmup: int = 500  # running: samples before the scale is frozen
 
@@ -167,7 +171,8 @@ class LearnerConfig:
         need(self.tau_k > 0.0, "tau_k", "must be > 0")
         need(self.k_neighbours >= 1, "k_neighbours", "must be >= 1")
         need(self.prior_weight >= 0.0, "prior_weight", "must be >= 0")
-        need(isinstance(self.clip_values, bool), "clip_values", "must be true or false")
+        for name in ("clip_values", "relevance"):
+            need(isinstance(getattr(self, name), bool), name, "must be true or false")
         need(not math.isnan(self.reward_max) and self.reward_max > -math.inf, "reward_max",
              "must be a number or .inf (no bound)")
         need(not math.isnan(self.reward_min) and self.reward_min <= self.reward_max,
@@ -194,6 +199,9 @@ class LearnerConfig:
             "sigma_min_eig",
             "must be > 0 and < sigma_max_eig",
         )
+        need(self.relevance_t > 0.0, "relevance_t", "must be > 0")
+        need(self.relevance_warmup >= 1, "relevance_warmup", "must be >= 1")
+        need(self.relevance_every >= 1, "relevance_every", "must be >= 1")
         need(self.metric_commit_every >= 1, "metric_commit_every", "must be >= 1")
         need(self.metric_commit_tol >= 0.0, "metric_commit_tol", "must be >= 0")
         need(

@@ -26,6 +26,7 @@ import numpy as np
 from .config import LearnerConfig
 from .policy import Candidates
 from .qfunction import QFunction, check_array, check_scalar
+from .relevance import Relevance
 from .schedules import Schedule
 
 
@@ -78,6 +79,10 @@ class IBRLLearner:
         self.stats = LearnerStats()
         self._prev: _Previous | None = None
         self._prev_action: np.ndarray | None = None
+        self.relevance = Relevance(
+            state_dim, self.q.action_dim, config.relevance_t, config.relevance_warmup,
+            config.relevance_every,
+        )  # fmt: skip
         # eligibility trace: the neighbour sets of earlier steps (slots, weights, birth stamps)
         n, k = max(config.trace_length - 1, 0), config.k_neighbours
         self._trace_ids = np.full((n, k), -1, np.int64)
@@ -123,6 +128,8 @@ class IBRLLearner:
         q.stamp = self.t
         if q.scaler.observe(state):  # running scale frozen now: re-index every instance
             q.reindex()
+        if self._prev is not None and self.cfg.relevance:
+            self._observe_transition(self._prev.x, reward, state)
         if terminal:
             if self._prev is not None:
                 self._learn(reward)
@@ -149,6 +156,17 @@ class IBRLLearner:
         self._prev = _Previous(x, table, ids[0], d2[0], version, cand)
         self._prev_action = action
         return action
+
+    def _observe_transition(self, x: np.ndarray, reward: float, state: np.ndarray) -> None:
+        """Feed the transition model (relevance.py); a changed relevant set re-weights the
+        metric and re-indexes every instance."""
+        q, ds = self.q, self.state_dim
+        u = q.scaler.transform(x)
+        u_next = q.scaler.transform(np.concatenate([state, x[ds:]]))[:ds]
+        if self.relevance.observe(u, u_next, reward):
+            kept = np.concatenate([self.relevance.relevant, np.ones(self.action_dim, bool)])
+            if q.metric.set_kept(kept):
+                q.reindex()
 
     def _end_episode(self) -> None:
         self._prev = None
@@ -265,6 +283,7 @@ class IBRLLearner:
             "q_mean": float(vals.mean()) if len(vals) else float("nan"),
             "q_max": float(vals.max()) if len(vals) else float("nan"),
             "sigma_diag": np.diag(q.metric.sigma).tolist(),
+            "relevant": self.relevance.relevant.tolist(),
         }
 
     # ------------------------------------------------------------------ persistence

@@ -4,7 +4,9 @@ w(x, y) = exp(-(x - y)^T Sigma (x - y)) is evaluated in scaled units u = (x - of
 Sigma = L^T L, so in whitened coordinates z = L u the kernel distance is Euclidean and the
 kd-tree can index z directly. Sigma's TD updates are accumulated in ``pending`` and folded into
 the committed (L, tree) every ``metric_commit_every`` steps, after projecting the eigenvalues to
-[sigma_min_eig, sigma_max_eig] (keeps Sigma symmetric positive definite).
+[sigma_min_eig, sigma_max_eig] (keeps Sigma symmetric positive definite). State variables found
+irrelevant (relevance.py) are held at sigma_min_eig in the committed Sigma; their learned entries
+stay in ``pending``.
 """
 
 from __future__ import annotations
@@ -112,6 +114,27 @@ class Metric:
         self.L = self._factor(self.sigma, self.mode)
         self.pending = self.sigma.copy()
         self.steps_since_commit = 0
+        self.kept = np.ones(dim, bool)  # False: held at sigma_min_eig (an irrelevant variable)
+
+    def set_kept(self, kept: np.ndarray) -> bool:
+        """Hold the dimensions where ``kept`` is False at sigma_min_eig (no cross terms) and
+        commit; True if L changed (the caller re-indexes)."""
+        kept = np.asarray(kept, bool).reshape(self.dim)
+        if np.array_equal(kept, self.kept):
+            return False
+        self.kept = kept.copy()
+        self.sigma = self._masked(self._project(self.pending))
+        self.L = self._factor(self.sigma, self.mode)
+        return True
+
+    def _masked(self, s: np.ndarray) -> np.ndarray:
+        """A copy of s with the dropped dimensions held at sigma_min_eig."""
+        drop = ~self.kept
+        s = s.copy()
+        s[drop, :] = 0.0
+        s[:, drop] = 0.0
+        s[drop, drop] = self.lo
+        return s
 
     def td_step(self, alpha: float, error: float, grad: np.ndarray) -> None:
         """Sigma += lr * alpha * E * dQ/dSigma (paper's Sigma update, E = target - Q),
@@ -150,8 +173,8 @@ class Metric:
         if not force and self.steps_since_commit < self.commit_every:
             return False
         self.steps_since_commit = 0
-        new = self._project(self.pending)
-        self.pending = new.copy()
+        self.pending = self._project(self.pending)
+        new = self._masked(self.pending)
         change = np.linalg.norm(new - self.sigma) / np.linalg.norm(self.sigma)
         if change <= self.commit_tol and not force:
             return False
@@ -178,12 +201,14 @@ class Metric:
             "L": self.L,
             "pending": self.pending,
             "steps_since_commit": self.steps_since_commit,
+            "kept": self.kept,
         }
 
     def load_state_dict(self, s: dict) -> None:
         self.sigma, self.L = np.array(s["sigma"], float), np.array(s["L"], float)
         self.pending = np.array(s["pending"], float)
         self.steps_since_commit = int(s["steps_since_commit"])
+        self.kept = np.array(s.get("kept", np.ones(self.dim, bool)), bool).reshape(self.dim)
 
 
 @njit
