@@ -53,11 +53,17 @@ initial_capacity: 1024  # preallocated slots; grows by doubling up to max_instan
 # dimension weighting and scaling (Section 1.4)
 sigma_mode: "diagonal"  # off | diagonal | full
 sigma_lr: 0.01  # Sigma step = sigma_lr * alpha(t) * E * dQ/dSigma
+sigma_step: "linear"  # linear (on Sigma) | log (on log Sigma_jj, diagonal mode only)
 sigma_max_step: 0.001  # per-step change bounded to this fraction of ||Sigma||
 sigma_min_eig: 0.01  # eigenvalues of Sigma projected to [min, max] ...
 sigma_max_eig: 10000.0  # ... after each commit (keeps Sigma SPD)
 metric_commit_every: 1000  # steps between folding Sigma updates into the tree
 metric_commit_tol: 0.02  # ... only if ||dSigma||/||Sigma|| exceeds this
+relevance: false  # ignore state variables that are no ancestor of the reward in a
+relevance_t: 5.0  # linear model fitted online (an edge: |t| > relevance_t ...
+relevance_effect: 0.02  # ... and a standardised coefficient > relevance_effect) ...
+relevance_warmup: 500  # ... first estimated after this many transitions ...
+relevance_every: 250  # ... then every this many (relevance.py)
 scaling: "auto"  # auto | ranges | running | none
 scaling_warmup: 500  # running: samples before the scale is frozen
 

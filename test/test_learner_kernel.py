@@ -145,3 +145,32 @@ def test_per_instance_step_size_falls_with_visits():
         ag.q.update(x, 1.0 + before, alpha=0.5)  # error is always 1
         steps.append(ag.q.memory.q[0, 0] - before)
     assert steps == pytest.approx([0.5 / (1 + n) for n in range(4)])
+
+
+@pytest.mark.parametrize("step", ["linear", "log"])
+def test_sigma_log_step_is_the_same_relative_change_at_every_bandwidth(step):
+    """The same neighbour geometry in kernel units (du = z * bandwidth) gives the log step the
+    same relative change of Sigma at any bandwidth; the linear step's shrinks as bandwidth^4."""
+    from ibrl_controller.learner.metric import Metric
+
+    rng = np.random.default_rng(2)
+    z, coef = rng.normal(0, 0.7, (5, 3)), rng.normal(0, 0.1, 5)
+    rel = []
+    for bw in (0.05, 0.5):
+        cfg = LearnerConfig(bandwidth=bw, sigma_step=step, sigma_lr=1.0, sigma_max_step=1.0)
+        m = Metric(3, cfg)
+        s0 = np.diag(m.pending).copy()
+        m.td_step_terms(0.5, 0.3, coef, z * bw)
+        rel.append(np.diag(m.pending) / s0 - 1.0)
+        if step == "log":  # Sigma_jj * dQ/dSigma_jj = -sum_i coef_i z_ij^2, as an exponent
+            expected = np.exp(-1.0 * 0.5 * 0.3 * np.einsum("k,kj->j", coef, z**2))
+            assert np.allclose(np.diag(m.pending), s0 * expected)
+    if step == "log":
+        assert np.allclose(rel[0], rel[1])
+    else:
+        assert np.allclose(rel[1], rel[0] * 10.0**4)
+
+
+def test_sigma_log_step_is_refused_with_a_full_sigma():
+    with pytest.raises(ValueError, match="sigma_step"):
+        LearnerConfig(sigma_step="log", sigma_mode="full")

@@ -72,13 +72,15 @@ class LearnerConfig:
     # --- dimension weighting and scaling (Section 1.4) ---
     sigma_mode: str = "diagonal"  # off | diagonal | full
     sigma_lr: float = 0.01  # Sigma step = sigma_lr * alpha(t) * E * dQ/dSigma
+    sigma_step: str = "linear"  # linear (on Sigma) | log (on log Sigma_jj, diagonal mode only)
     sigma_max_step: float = 1e-3  # per-step change bounded to this fraction of ||Sigma||
     sigma_min_eig: float = 0.01  # eigenvalues of Sigma projected to [min, max] ...
     sigma_max_eig: float = 1e4  # ... after each commit (keeps Sigma SPD)
     metric_commit_every: int = 1000  # steps between folding Sigma updates into the tree
     metric_commit_tol: float = 0.02  # ... only if ||dSigma||/||Sigma|| exceeds this
     relevance: bool = False  # ignore state variables that are no ancestor of the reward in a
-    relevance_t: float = 5.0  # linear model fitted online (an edge: |t| > relevance_t) ...
+    relevance_t: float = 5.0  # linear model fitted online (an edge: |t| > relevance_t ...
+    relevance_effect: float = 0.02  # ... and a standardised coefficient > relevance_effect) ...
     relevance_warmup: int = 500  # ... first estimated after this many transitions ...
     relevance_every: int = 250  # ... then every this many (relevance.py)
     scaling: str = "auto"  # auto | ranges | running | none
@@ -192,6 +194,12 @@ class LearnerConfig:
             "sigma_mode",
             "must be off, diagonal or full",
         )
+        need(self.sigma_step in ("linear", "log"), "sigma_step", "must be linear or log")
+        need(
+            self.sigma_step == "linear" or self.sigma_mode != "full",
+            "sigma_step",
+            "log needs sigma_mode diagonal (or off)",
+        )
         need(self.sigma_lr >= 0.0, "sigma_lr", "must be >= 0")
         need(0.0 < self.sigma_max_step <= 1.0, "sigma_max_step", "must be in (0, 1]")
         need(
@@ -200,6 +208,7 @@ class LearnerConfig:
             "must be > 0 and < sigma_max_eig",
         )
         need(self.relevance_t > 0.0, "relevance_t", "must be > 0")
+        need(self.relevance_effect >= 0.0, "relevance_effect", "must be >= 0")
         need(self.relevance_warmup >= 1, "relevance_warmup", "must be >= 1")
         need(self.relevance_every >= 1, "relevance_every", "must be >= 1")
         need(self.metric_commit_every >= 1, "metric_commit_every", "must be >= 1")

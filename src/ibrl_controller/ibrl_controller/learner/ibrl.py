@@ -80,7 +80,8 @@ class IBRLLearner:
         self._prev: _Previous | None = None
         self._prev_action: np.ndarray | None = None
         self.relevance = Relevance(
-            state_dim, self.q.action_dim, config.relevance_t, config.relevance_warmup,
+            state_dim, self.q.action_dim, config.relevance_t, config.relevance_effect,
+            config.relevance_warmup,
             config.relevance_every,
         )  # fmt: skip
         # eligibility trace: the neighbour sets of earlier steps (slots, weights, birth stamps)

@@ -103,6 +103,7 @@ class Metric:
         self.dim = dim
         self.mode = cfg.sigma_mode
         self.lr = cfg.sigma_lr
+        self.log_step = cfg.sigma_step == "log"
         self.max_step = cfg.sigma_max_step
         self.lo, self.hi = cfg.sigma_min_eig, cfg.sigma_max_eig
         self.commit_every, self.commit_tol = cfg.metric_commit_every, cfg.metric_commit_tol
@@ -163,7 +164,10 @@ class Metric:
         if self.mode != "diagonal":
             self.td_step(alpha, error, -gram)
             return
-        _diagonal_step(self.pending, gram, self.lr * alpha * error, self.max_step)
+        if self.log_step:
+            _diagonal_log_step(self.pending, gram, self.lr * alpha * error, self.max_step)
+        else:
+            _diagonal_step(self.pending, gram, self.lr * alpha * error, self.max_step)
         self.steps_since_commit += 1
 
     def maybe_commit(self, force: bool = False) -> bool:
@@ -226,3 +230,14 @@ def _diagonal_step(pending, gram, scale, max_step):
         shrink = max_step * np.sqrt(cap2) / np.sqrt(norm2)
     for i in range(d):
         pending[i, i] += (scale * -gram[i, i]) * shrink
+
+
+@njit
+def _diagonal_log_step(pending, gram, scale, max_step):
+    """The diagonal step on log Sigma_jj, in place: dQ/dlog Sigma_jj = Sigma_jj dQ/dSigma_jj =
+    -Sigma_jj gram_jj is dimensionless (a squared kernel-unit distance), so one step size suits
+    every bandwidth; each entry changes by at most a factor exp(+-max_step) per step."""
+    for i in range(pending.shape[0]):
+        step = -scale * gram[i, i] * pending[i, i]
+        step = min(max(step, -max_step), max_step)
+        pending[i, i] *= np.exp(step)

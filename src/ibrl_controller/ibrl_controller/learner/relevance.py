@@ -10,7 +10,8 @@ depends on no other variable.
 The learner fits that net from the transitions it sees: each next state variable and the reward,
 regressed by least squares on [1, u, u_state^2] (u: scaled state and action; the squares let a
 symmetric reward such as -y^2 show its parent). An edge j -> o exists when the linear or the
-quadratic coefficient of j has |t| > ``relevance_t``. The relevant set is the reward's parents,
+quadratic coefficient of j has |t| > ``relevance_t`` and a standardised effect above
+``relevance_effect``. The relevant set is the reward's parents,
 closed under "is a parent of a relevant variable". The metric holds Sigma's entry of every other
 state variable at ``sigma_min_eig`` (the kernel ignores it); actions are always kept.
 """
@@ -26,10 +27,17 @@ class Relevance:
     """Running least-squares statistics of the transition model and the relevant set they imply."""
 
     def __init__(
-        self, state_dim: int, action_dim: int, t_threshold: float, warmup: int, every: int
+        self,
+        state_dim: int,
+        action_dim: int,
+        t_threshold: float,
+        min_effect: float,
+        warmup: int,
+        every: int,
     ) -> None:
         self.state_dim, self.action_dim = int(state_dim), int(action_dim)
-        self.t_threshold, self.warmup, self.every = float(t_threshold), int(warmup), int(every)
+        self.t_threshold, self.min_effect = float(t_threshold), float(min_effect)
+        self.warmup, self.every = int(warmup), int(every)
         p = 1 + self.state_dim + self.action_dim + self.state_dim
         outputs = self.state_dim + 1  # next state variables, then the reward
         self.xtx = np.zeros((p, p))
@@ -61,25 +69,31 @@ class Relevance:
         self.relevant = new
         return changed
 
-    def t_values(self) -> np.ndarray:
-        """|t| of every coefficient (features x outputs) of the least-squares fit."""
-        p = len(self.xtx)
-        inv = np.linalg.inv(self.xtx + _RIDGE * max(self.count, 1) * np.eye(p))
+    def fit(self) -> tuple[np.ndarray, np.ndarray]:
+        """(|t|, standardised effect |beta| std(x) / std(y)) of every coefficient (features x
+        outputs) of the least-squares fit."""
+        p, n = len(self.xtx), max(self.count, 1)
+        inv = np.linalg.inv(self.xtx + _RIDGE * n * np.eye(p))
         beta = inv @ self.xty
         sse = np.maximum(self.yty - np.sum(beta * self.xty, axis=0), 0.0)
         s2 = sse / max(self.count - p, 1)
         se = np.sqrt(np.outer(np.diag(inv), s2))
+        x_std = np.sqrt(np.maximum(np.diag(self.xtx) / n - (self.xtx[0] / n) ** 2, 0.0))
+        y_std = np.sqrt(np.maximum(self.yty / n - (self.xty[0] / n) ** 2, 0.0))
         with np.errstate(divide="ignore", invalid="ignore"):
             t = np.abs(beta) / se
-        return np.nan_to_num(t, nan=0.0, posinf=np.inf)
+            effect = np.abs(beta) * x_std[:, None] / y_std[None, :]
+        return np.nan_to_num(t, nan=0.0), np.nan_to_num(effect, nan=0.0)
 
     def edges(self) -> np.ndarray:
         """(state_dim, state_dim + 1) bool: state variable j is a parent of output o (the next
-        value of state variable o, or the reward in the last column)."""
+        value of state variable o, or the reward in the last column): its linear or quadratic
+        coefficient is significant (|t| > t_threshold) and not negligible (effect > min_effect,
+        which keeps the small biases of a misspecified linear fit out)."""
         ds, da = self.state_dim, self.action_dim
-        t = self.t_values()
-        linear, square = t[1 : 1 + ds], t[1 + ds + da :]
-        return np.maximum(linear, square) > self.t_threshold
+        t, effect = self.fit()
+        edge = (t > self.t_threshold) & (effect > self.min_effect)
+        return edge[1 : 1 + ds] | edge[1 + ds + da :]
 
     @staticmethod
     def closure(edges: np.ndarray) -> np.ndarray:
