@@ -19,6 +19,8 @@ of the claim).
 
     .venv/bin/python bench/experiments/forgetting.py                    # defaults below
     .venv/bin/python bench/experiments/forgetting.py --learners ibrl --seeds 3
+    .venv/bin/python bench/experiments/forgetting.py --learners ibrl_ps \
+        --config config/ibrl_lane.yaml          # the `lane` state, planning (issue 17)
     .venv/bin/python bench/experiments/forgetting.py --smoke            # < 20 s
 
 Outputs (--out-dir, default docs/img): forgetting_simple.png (greedy cost on winding / hand-coded,
@@ -47,6 +49,7 @@ import peers  # noqa: E402
 
 LABELS = {
     "ibrl": "model-free IBRL",
+    "ibrl_ps": "IBRL + prioritized sweeping (--planner-config)",
     "sac": "SAC (SB3, default 1e6 replay buffer)",
     "sac_fifo": "SAC (SB3, replay buffer = phase A length)",
 }
@@ -80,8 +83,9 @@ def run_one(job: tuple) -> dict:
             queue.put((name, seed, curve[-1]))
 
     wall = time.perf_counter()
-    if name == "ibrl":
-        run = peers.IBRLRun(seed, args)
+    if name in ("ibrl", "ibrl_ps"):
+        build = f4.planning("prioritized_sweeping") if name == "ibrl_ps" else None
+        run = peers.IBRLRun(seed, args, build=build)
         evaluate(run, "A")
         trial = 0
         for phase, schedule, until in (
@@ -226,6 +230,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     p.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
+    p.add_argument("--planner-config", default=str(f4.ROOT / "config" / "planner.yaml"),
+                   help="the planner of `ibrl_ps`")  # fmt: skip
+    p.add_argument("-P", "--planner-param", action="append", default=[],
+                   help="planner override NAME=VALUE")  # fmt: skip
     p.add_argument("--smoke", action="store_true", help="tiny version (< 20 s), for CI")
     p.add_argument(
         "--replot", metavar="JSON",
@@ -288,7 +296,8 @@ def main(argv=None) -> int:
     ctx = get_context("spawn")
     with Manager() as manager, ctx.Pool(max(1, args.workers)) as pool:
         queue = manager.Queue()
-        seeds = {"ibrl": args.seeds, "sac": args.sac_seeds, "sac_fifo": args.fifo_seeds}
+        seeds = dict(ibrl=args.seeds, ibrl_ps=args.seeds, sac=args.sac_seeds,
+                     sac_fifo=args.fifo_seeds)  # fmt: skip
         first = args.first_seed
         jobs = [(n, s, args, queue) for n in args.learners for s in range(first, first + seeds[n])]
         print(

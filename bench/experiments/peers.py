@@ -412,12 +412,14 @@ class SB3Run:
 
 
 class IBRLRun:
-    """Model-free IBRL (figure4.model_free: config/ibrl_controller.yaml), trial by trial."""
+    """IBRL trial by trial: model-free (figure4.model_free, --config) unless ``build`` is another
+    figure4 learner factory (e.g. figure4.planning("prioritized_sweeping"))."""
 
-    def __init__(self, seed: int, args, sim_seed: int | None = None):
+    def __init__(self, seed: int, args, sim_seed: int | None = None, build=None):
         from highway_sim.simulator import SimConfig, Simulator
 
-        self.core = f4.model_free(seed, args).core
+        learner = (build or f4.model_free)(seed, args)
+        self.core, self.controller = learner.core, learner.agent
         self.sim = Simulator(
             SimConfig(dynamics="simple", max_trial_time=args.trial_time),
             seed=seed if sim_seed is None else sim_seed,
@@ -429,7 +431,7 @@ class IBRLRun:
 
         self.core.cfg.mode = "learn"
         cpu, wall = time.process_time(), time.perf_counter()
-        s = run_trial(self.sim, self.core, track, speed)
+        s = run_trial(self.sim, self.controller, track, speed)
         self.cpu += time.process_time() - cpu
         self.wall += time.perf_counter() - wall
         self.steps += s.steps
