@@ -68,6 +68,7 @@ def one_run(job) -> dict:
     seed, backups, args = job
     from highway_sim.simulator import SimConfig, Simulator
     from ibrl_controller.evaluation import HandcodedAgent
+    from ibrl_controller.learner.metric import Metric
 
     cfg = SimConfig(max_trial_time=args.trial_time)
     agent, core, planner = build(seed, backups, args)
@@ -99,7 +100,9 @@ def one_run(job) -> dict:
                steps=int(sum(r["steps"] for r in rows)),
                q_max=float(vals.max()) if vals.size else 0.0,
                planner_updates=int(planner.stats.updates) if planner else 0,
-               relevant=core.learner.relevance.relevant.tolist())  # fmt: skip
+               relevant=core.learner.relevance.relevant.tolist(),
+               sigma_initial=np.diag(Metric(q.dim, q.cfg, q.action_dim).sigma).tolist(),
+               sigma=np.diag(q.metric.sigma).tolist())  # fmt: skip
     return out
 
 
