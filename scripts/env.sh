@@ -16,8 +16,8 @@ case ":$PATH:" in *":$VIRTUAL_ENV/lib/ibrl_controller:"*) ;; *) export PATH="$VI
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$VIRTUAL_ENV}"
 # No DDS packet leaves loopback (ROS_LOCALHOST_ONLY is ignored by Kilted).
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-# A domain of our own unless the user chose one: tests pick distinct ids per process.
-export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+# ROS_DOMAIN_ID is left as the user set it: `ibrl run` / `demo` use an exported one and pick a
+# free one (and print it) when none is set; tests always pick their own.
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$_ibrl_root/build/ros_log}"
 export RCUTILS_COLORIZED_OUTPUT="${RCUTILS_COLORIZED_OUTPUT:-0}"
 unset _ibrl_root

@@ -22,12 +22,11 @@ from ibrl_controller.ros_isolation import isolate
 
 def isolate_process() -> int:
     """Pin this test process to loopback, a private domain and a temporary log folder."""
-    os.environ.pop("IBRL_ROS_DOMAIN_ID", None)  # tests never share a user's domain
     os.environ["ROS_LOG_DIR"] = os.environ.get("IBRL_TEST_LOG_DIR") or tempfile.mkdtemp(
         prefix="ibrl-test-ros-log-"
     )
     os.environ["IBRL_TEST_LOG_DIR"] = os.environ["ROS_LOG_DIR"]
-    return isolate(respect_user_domain=False)
+    return isolate(respect_user_domain=False)  # tests never share a user's domain
 
 
 def ros_env(**extra: str) -> dict[str, str]:

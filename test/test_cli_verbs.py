@@ -57,9 +57,20 @@ def test_eval(trained, capsys):
     assert "oval" in out and "hand-coded" in out
 
 
-def test_bad_override_fails_before_anything_starts(tmp_path):
-    with pytest.raises(ValueError, match="gamma"):
-        cli.main(["run", "--trials", "1", "-p", "learner.gamma=2", "--runs-dir", str(tmp_path)])
+def test_bad_override_fails_before_anything_starts(tmp_path, capsys):
+    args = ["run", "--trials", "1", "-p", "learner.gamma=2", "--runs-dir", str(tmp_path)]
+    assert cli.main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "gamma" in err and len(err.splitlines()) == 1
+    assert not any(tmp_path.iterdir())
+
+
+def test_bad_exported_domain_is_refused_in_one_line(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("IBRL_CLAIMED_DOMAIN", raising=False)  # a user shell: nothing claimed
+    monkeypatch.setenv("ROS_DOMAIN_ID", "seven")
+    assert cli.main(["run", "--trials", "1", "--runs-dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "ROS_DOMAIN_ID='seven'" in err and len(err.splitlines()) == 1
     assert not any(tmp_path.iterdir())
 
 

@@ -48,8 +48,14 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if args.verb is None else 2
+    from ibrl_controller.learner.config import ConfigError
+    from ibrl_controller.ros_isolation import DomainError
+
     try:
         return int(args.func(args) or 0)
+    except (ConfigError, DomainError) as exc:  # expected: a bad value, named in the message
+        print(f"ibrl {args.verb}: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

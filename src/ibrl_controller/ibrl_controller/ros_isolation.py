@@ -3,8 +3,8 @@
 `isolate()` sets, for this process and the children it starts:
   ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   no DDS packet leaves loopback (Kilted ignores
                                             ROS_LOCALHOST_ONLY)
-  ROS_DOMAIN_ID                             one no other process here holds (a lock file),
-                                            unless the user chose one
+  ROS_DOMAIN_ID                             the exported one if set (the user's choice);
+                                            else one no other process here holds (a lock file)
   ROS_LOG_DIR                               a temporary folder, unless set
 """
 
@@ -15,7 +15,8 @@ import os
 import tempfile
 from pathlib import Path
 
-DOMAIN_RANGE = range(10, 100)  # valid ids on Linux with the default port mapping are 0-101
+DOMAIN_RANGE = range(10, 100)  # ids picked when none is exported
+VALID_DOMAINS = range(0, 102)  # valid ids on Linux with the default port mapping
 _LOCK_DIR = Path(tempfile.gettempdir()) / "ibrl-ros-domains"
 _held_locks: list = []  # lock files stay open (held) for the life of the process
 
@@ -37,12 +38,30 @@ def claim_domain_id() -> int:
     raise RuntimeError(f"no free ROS_DOMAIN_ID in {DOMAIN_RANGE}")
 
 
+class DomainError(ValueError):
+    """The exported ROS_DOMAIN_ID is not a usable domain id (the message names it)."""
+
+
+def user_domain_id() -> int | None:
+    """The exported ROS_DOMAIN_ID, or None when none is set; DomainError names a bad one."""
+    text = os.environ.get("ROS_DOMAIN_ID", "").strip()
+    if not text:
+        return None
+    if not text.isdigit() or int(text) not in VALID_DOMAINS:
+        raise DomainError(
+            f"ROS_DOMAIN_ID={text!r}: must be an integer in {VALID_DOMAINS.start}-"
+            f"{VALID_DOMAINS.stop - 1} (unset it to have a free one picked)"
+        )
+    return int(text)
+
+
 def isolate(respect_user_domain: bool = True) -> int:
-    """Set the isolation variables in os.environ (idempotent); returns the domain id."""
+    """Set the isolation variables in os.environ (idempotent); returns the domain id: the
+    exported ROS_DOMAIN_ID when ``respect_user_domain`` and one is set, else a free one."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if "IBRL_CLAIMED_DOMAIN" not in os.environ:
-        user = os.environ.get("IBRL_ROS_DOMAIN_ID") if respect_user_domain else None
-        domain = int(user) if user else claim_domain_id()
+        user = user_domain_id() if respect_user_domain else None
+        domain = user if user is not None else claim_domain_id()
         os.environ["IBRL_CLAIMED_DOMAIN"] = str(domain)
         os.environ["ROS_DOMAIN_ID"] = str(domain)
     if not os.environ.get("ROS_LOG_DIR"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -221,9 +222,11 @@ def cmd_run(args) -> int:
     from highway_sim.simulator import SimConfig
     from ibrl_controller import run_folder
     from ibrl_controller.controller import load_controller_config
+    from ibrl_controller.ros_isolation import user_domain_id
 
     overrides = parse_overrides(args.param)
     config = load_controller_config(args.config, overrides)  # fails early on a bad value
+    user_domain_id()  # ... and on a bad exported ROS_DOMAIN_ID
     run_dir = run_folder.make_run_dir(args.runs_dir, args.name or "run")
     sim_config = SimConfig(track=args.tracks[0], speed=args.speeds[0], dynamics=args.dynamics,
                            max_trial_time=args.trial_time, seed=args.seed)  # fmt: skip
@@ -253,7 +256,9 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         planner="" if getattr(args, "planner", "") in ("", "none") else args.planner,
         planner_config=getattr(args, "planner_config", str(DEFAULT_PLANNER_CONFIG)),
     )  # fmt: skip
+    exported = "ROS_DOMAIN_ID" in os.environ and "IBRL_CLAIMED_DOMAIN" not in os.environ
     stack = Stack(spec, run_dir)
+    console.print(f"  ROS_DOMAIN_ID={stack.domain} ({'exported' if exported else 'a free one'})")
     rows: list[dict] = []
     stats = {"instances": 0, "step_time": 0.0}
     t_start = time.monotonic()
@@ -350,9 +355,12 @@ def cmd_demo(args) -> int:
         sim_config=str(DEFAULT_SIM_CONFIG), record=True, bags_dir=args.bags_dir, load="",
         timeout=0.0, planner="prioritized_sweeping", planner_config=str(DEFAULT_PLANNER_CONFIG),
     )  # fmt: skip
-    console.rule("[bold]1/3 training through ROS 2 (lockstep), recording every topic")
     from highway_sim.simulator import SimConfig
     from ibrl_controller import run_folder
+    from ibrl_controller.ros_isolation import user_domain_id
+
+    user_domain_id()  # a bad exported ROS_DOMAIN_ID fails before anything is written
+    console.rule("[bold]1/3 training through ROS 2 (lockstep), recording every topic")
 
     run_dir = run_folder.make_run_dir(args.runs_dir, "demo")
     bag = Path(args.bags_dir) / run_dir.name

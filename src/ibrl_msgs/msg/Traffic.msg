@@ -3,9 +3,12 @@
 # with the same stamp, trial and step as the VehicleState of that step. All arrays have one
 # entry per vehicle, in the same order; entry 0 is the controlled vehicle.
 
-string ROLE_EGO=ego            # the controlled vehicle
-string ROLE_LEAD=lead          # the lead vehicle: follows the scenario's speed profile
-string ROLE_IDM=idm            # other traffic: Intelligent Driver Model, keeps its lane
+# the controlled vehicle
+string ROLE_EGO=ego
+# the lead vehicle: follows the scenario's speed profile
+string ROLE_LEAD=lead
+# other traffic: Intelligent Driver Model, keeps its lane
+string ROLE_IDM=idm
 
 std_msgs/Header header         # stamp = simulation time; frame_id = "map"
 uint32 trial                   # trial number

@@ -1,9 +1,13 @@
 # Summary of one finished trial, published by highway_sim when the trial ends.
 
-string REASON_TIMEOUT=timeout      # the trial lasted its maximum duration (success)
-string REASON_OFF_ROAD=off_road    # the vehicle left the road (failure)
-string REASON_RESET=reset          # a /sim/reset request ended the trial early
-string REASON_COLLISION=collision  # the vehicle hit another vehicle (tracking task)
+# the trial lasted its maximum duration (success)
+string REASON_TIMEOUT=timeout
+# the vehicle left the road (failure)
+string REASON_OFF_ROAD=off_road
+# a /sim/reset request ended the trial early
+string REASON_RESET=reset
+# the vehicle hit another vehicle (tracking task)
+string REASON_COLLISION=collision
 
 std_msgs/Header header     # stamp = simulation time at the end of the trial
 uint32 trial               # trial number
