@@ -311,6 +311,20 @@ def test_corrupt_chunk_is_refused_then_skipped_by_recovery(tmp_path, samples):
     assert report.repaired and 0 < report.message_count < len(samples) * 4
     with BagReader(path) as reader:
         assert len(list(reader.messages())) == report.message_count
+    # the file has its footer: nothing was killed, and the warnings do not say so
+    assert any("damaged chunks skipped" in w for w in report.warnings)
+    assert not any("kill" in w or "recorder's memory" in w for w in report.warnings)
+
+
+@pytest.mark.parametrize("content", [b"", b"not an mcap file at all" * 10])
+def test_unrecoverable_bag_is_refused_and_left_unchanged(tmp_path, content):
+    folder = tmp_path / "bad"
+    folder.mkdir()
+    (folder / "bad_0.mcap").write_bytes(content)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.raises(BagError, match=r"nothing could be recovered.*nothing was changed"):
+        recover_bag(folder)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
 
 
 # ---- info -----------------------------------------------------------------------------------

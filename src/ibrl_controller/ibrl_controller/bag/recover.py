@@ -119,6 +119,22 @@ def _salvage(path: Path) -> tuple[list[Schema], list[Channel], list[Message], Fi
     return list(schemas.values()), list(channels.values()), messages, report
 
 
+def _plan(path: Path) -> tuple[Path, FileRecovery, tuple | None]:
+    """(path, what was found, None if the file is intact else its salvaged records)."""
+    try:
+        check_mcap_complete(path)
+        with BagReader(path) as bag:
+            for _ in bag.messages():
+                pass
+            count = bag.message_count
+        size = path.stat().st_size
+        return path, FileRecovery(path.name, True, count, size, size), None
+    except BagError:
+        pass
+    schemas, channels, messages, fr = _salvage(path)
+    return path, fr, (schemas, channels, messages)
+
+
 def _rewrite(path: Path, schemas, channels, messages, report: FileRecovery, lost: list[str]):
     """Write the salvaged records as a complete, indexed .mcap at `path` (atomically)."""
     tmp = path.with_suffix(".mcap.tmp")
@@ -261,23 +277,18 @@ def recover_bag(path: str | os.PathLike, keep_backup: bool = True) -> RecoveryRe
             for t in old.get("topics_with_message_count", [])
         }
 
+    # read everything first: when nothing can be recovered, nothing on disk is changed
+    plans = [_plan(p) for p in files]
+    report.files = [fr for _, fr, _ in plans]
+    if not any(salvage is None or salvage[2] or salvage[1] for _, _, salvage in plans):
+        problems = "; ".join(f"{fr.name}: {fr.problem}" for fr in report.files)
+        raise BagError(f"{folder}: nothing could be recovered ({problems}); nothing was changed")
     kept: list[Path] = []
-    for p in files:
-        try:
-            check_mcap_complete(p)
-            with BagReader(p) as bag:
-                for _ in bag.messages():
-                    pass
-                count = bag.message_count
-            report.files.append(
-                FileRecovery(p.name, True, count, p.stat().st_size, p.stat().st_size)
-            )
+    for p, fr, salvage in plans:
+        if salvage is None:  # intact
             kept.append(p)
             continue
-        except BagError:
-            pass
-        schemas, channels, messages, fr = _salvage(p)
-        report.files.append(fr)
+        schemas, channels, messages = salvage
         if not messages and not channels:
             if keep_backup:
                 fr.backup = p.name + ".damaged"
@@ -298,15 +309,13 @@ def recover_bag(path: str | os.PathLike, keep_backup: bool = True) -> RecoveryRe
         if fr.kept_bytes < fr.size_bytes:
             report.warnings.append(
                 f"{p.name}: {fr.size_bytes - fr.kept_bytes} bytes after the last complete record "
-                "were discarded (a record torn by the kill)"
+                "were discarded (an incomplete record at the end of the file)"
             )
         if fr.damaged_chunks:
             report.warnings.append(
                 f"{p.name}: {fr.damaged_chunks} damaged chunks skipped: their messages are lost"
             )
 
-    if not kept:
-        raise BagError(f"{folder}: nothing could be recovered")
     custom = (old or {}).get("custom_data") or {}
     metadata = metadata_from_files(folder, kept, custom)
     write_metadata_yaml(folder, metadata)
@@ -326,9 +335,11 @@ def recover_bag(path: str | os.PathLike, keep_backup: bool = True) -> RecoveryRe
                 + ", ".join(f"{name} -{n}" for name, n in sorted(short.items()))
             )
         last = max((f.last_log_time for f in report.files), default=0)
-        report.warnings.append(
-            "messages received after the last completed chunk were still in the recorder's "
-            "memory and are lost (at most one flush period, 1 s by default); the last recovered "
-            f"message has log time {last / 1e9:.3f} s"
-        )
+        if any(f.problem.startswith("truncated") for f in report.files):
+            report.warnings.append(
+                "a file ends without its footer (the recorder was stopped by a kill or a crash): "
+                "messages received after its last completed chunk were still in the recorder's "
+                "memory and are lost (at most one flush period, 1 s by default); the last "
+                f"recovered message has log time {last / 1e9:.3f} s"
+            )
     return report
