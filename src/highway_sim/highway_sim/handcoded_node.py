@@ -13,6 +13,7 @@ from rclpy.node import Node
 from highway_sim import ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.handcoded import HandcodedController, load_handcoded_gains
+from highway_sim.ros_params import refuse_unknown_parameters
 from highway_sim.sim_node import STATE_QOS, spin_main
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_msgs.msg import LaneGeometry, VehicleCommand, VehicleState
@@ -61,6 +62,7 @@ class HandcodedControllerNode(StepAnsweringNode):
             "",
             ros_convert.descriptor("gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
         )
+        refuse_unknown_parameters(self, "gains_file only")
         path = self.get_parameter("gains_file").value
         # one controller per dynamics model: each has its own tuned gains
         self.controllers = {

@@ -52,3 +52,18 @@ def read_dataclass(node, cls, prefix: str = "", exclude: tuple[str, ...] = ()) -
             value = tuple(value)
         values[name] = value
     return values
+
+
+# Parameters every rclpy node has without declaring them.
+ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
+
+
+def refuse_unknown_parameters(node, see: str = "docs/parameters.md") -> None:
+    """rclpy silently ignores overrides (-p, params files) of undeclared names, so a typo
+    (`spead`) would run with the default: raise ValueError naming them. Call it after the
+    node has declared every parameter."""
+    overrides = getattr(node, "_parameter_overrides", {})  # rclpy: this node's overrides
+    unknown = sorted(n for n in overrides
+                     if not node.has_parameter(n) and n not in ROS_OWN_PARAMETERS)  # fmt: skip
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} (see {see})")

@@ -44,6 +44,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from highway_sim import ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
+from highway_sim.ros_params import refuse_unknown_parameters
 from highway_sim.schedule import TrialSchedule
 from highway_sim.simulator import Simulator, sim_config_from_params
 from highway_sim.track_library import TRACK_NAMES
@@ -122,6 +123,7 @@ class HighwaySimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("highway_sim_node", **kwargs)
         params = self._declare_parameters()
+        refuse_unknown_parameters(self, "docs/simulator.md")
         self.options = NodeOptions(**{n: params[n] for n in NODE_PARAMETERS})
         config = sim_config_from_params(params)
         if config.scenario:  # its track / speed / trial length (the core applies it too)

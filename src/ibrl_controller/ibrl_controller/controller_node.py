@@ -31,7 +31,7 @@ import numpy as np
 from rclpy.node import Node
 
 from highway_sim import ros_convert
-from highway_sim.ros_params import declare_dataclass, read_dataclass
+from highway_sim.ros_params import declare_dataclass, read_dataclass, refuse_unknown_parameters
 from highway_sim.sim_node import STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_controller.controller import NODE_PARAMETERS, ControllerConfig, ControllerCore
@@ -49,9 +49,6 @@ from ibrl_msgs.msg import (
 
 LATENCY_WINDOW = 10_000  # [steps] latencies kept (ring buffer)
 # Declared by rclpy itself (or by a launch system), so never "unknown" here.
-_ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
-
-
 def check_node_params(p: dict) -> None:
     """ValueError naming the first bad node parameter."""
     for name, low in (("checkpoint_period", 0), ("stats_period", 1)):
@@ -71,7 +68,7 @@ class IBRLControllerNode(Node):
         declare_dataclass(self, ControllerConfig, exclude=("learner",))
         # the learner settings of the controller's defaults (they differ from LearnerConfig's)
         declare_dataclass(self, ControllerConfig().learner, prefix="learner.")
-        self._refuse_unknown_parameters()
+        refuse_unknown_parameters(self)
         config = read_dataclass(self, ControllerConfig, exclude=("learner",))
         try:
             learner_params = read_dataclass(self, ControllerConfig().learner, "learner.")
@@ -128,15 +125,6 @@ class IBRLControllerNode(Node):
             f"mode {self.config.mode}, features {list(self.config.features)}, "
             f"steering_reference {self.config.steering_reference}, throttle {self.config.throttle}"
         )
-
-    def _refuse_unknown_parameters(self) -> None:
-        """rclpy silently ignores overrides of undeclared names: a typo in a parameter file
-        (learner.gama) would run with the default. Refuse them, by name."""
-        overrides = getattr(self, "_parameter_overrides", {})  # rclpy: this node's overrides
-        unknown = sorted(n for n in overrides
-                         if not self.has_parameter(n) and n not in _ROS_OWN_PARAMETERS)  # fmt: skip
-        if unknown:
-            raise ValueError(f"unknown parameter(s) {', '.join(unknown)} (see docs/parameters.md)")
 
     def param(self, name: str):
         return self.get_parameter(name).value

@@ -35,7 +35,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from highway_sim import ros_convert
-from highway_sim.ros_params import declare_dataclass, read_dataclass
+from highway_sim.ros_params import declare_dataclass, read_dataclass, refuse_unknown_parameters
 from highway_sim.sim_node import STATE_QOS
 from ibrl_controller.controller import LANE_FEATURES
 from ibrl_controller.features import FeatureMap
@@ -59,6 +59,7 @@ class PlannerNode(Node):
         for name, (default, doc) in NODE_PARAMETERS.items():
             self.declare_parameter(name, default, ros_convert.descriptor(doc))
         declare_dataclass(self, PlannerConfig)
+        refuse_unknown_parameters(self)
         self.config = PlannerConfig.from_dict(read_dataclass(self, PlannerConfig))
         if learner is None:
             path = self.get_parameter("load_checkpoint").value

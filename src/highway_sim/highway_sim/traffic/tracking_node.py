@@ -16,6 +16,7 @@ import sys
 
 from highway_sim import ros_convert
 from highway_sim.handcoded_node import StepAnsweringNode
+from highway_sim.ros_params import refuse_unknown_parameters
 from highway_sim.sim_node import STATE_QOS, spin_main
 from highway_sim.traffic.baseline import IDMController, TrackingPDController, load_pd_gains
 from ibrl_msgs.msg import Tracking
@@ -30,6 +31,7 @@ class TrackingControllerNode(StepAnsweringNode):
             "pd (gap error + relative speed, hill-climbed gains) | idm (Treiber's IDM)"))
         self.declare_parameter("gains_file", "", ros_convert.descriptor(
             "PD gains YAML (config/tracking_pd.yaml); '' = the tuned defaults"))  # fmt: skip
+        refuse_unknown_parameters(self, "controller and gains_file only")
         kind = self.get_parameter("controller").value
         if kind not in CONTROLLERS:
             raise ValueError(f"parameter 'controller' must be one of {CONTROLLERS}, got {kind!r}")

@@ -24,7 +24,7 @@ import threading
 import time
 
 import rclpy
-from rclpy.exceptions import ParameterUninitializedException
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -32,6 +32,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 
+from highway_sim.ros_params import refuse_unknown_parameters
 from ibrl_controller.bag.definitions import split_type
 from ibrl_controller.bag.qos import adapted_policies, qos_dict
 from ibrl_controller.bag.selection import TopicFilter, bag_folder
@@ -90,6 +91,7 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
         p = self._declare_parameters()
+        refuse_unknown_parameters(self, "config/recorder.yaml")
         self.filter = TopicFilter.build(p["topics"], p["regex"], p["exclude"])
         self.qos_depth = int(p["qos_depth"])
         if self.qos_depth < 1:
@@ -263,6 +265,9 @@ def run(argv: list[str]) -> int:
             executor.spin_once(timeout_sec=0.1)
         node.drain(executor)
         executor.remove_node(node)
+    except (ValueError, OSError, ParameterException) as exc:  # a bad parameter: say which
+        print(f"recorder_node: {exc}", file=sys.stderr)
+        return 2
     finally:
         if node is not None:
             node.close()
