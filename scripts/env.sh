@@ -14,8 +14,15 @@ fi
 # `ibrl` (the project's CLI) on PATH; ros2-run-style executables stay in lib/<pkg>/.
 case ":$PATH:" in *":$VIRTUAL_ENV/lib/ibrl_controller:"*) ;; *) export PATH="$VIRTUAL_ENV/lib/ibrl_controller:$PATH" ;; esac
 export AMENT_PREFIX_PATH="${AMENT_PREFIX_PATH:-$VIRTUAL_ENV}"
-# No DDS packet leaves loopback (ROS_LOCALHOST_ONLY is ignored by Kilted).
-export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+# DDS stays on this machine: a Fast DDS profile binds every socket to 127.0.0.1 (shared memory
+# stays on); ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST would not, it only limits discovery.
+# IBRL_DDS_NETWORK=1 before sourcing: the middleware's defaults, for multi-machine use.
+if [ "${IBRL_DDS_NETWORK:-0}" = "1" ]; then
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET
+else
+  export FASTDDS_DEFAULT_PROFILES_FILE="${FASTDDS_DEFAULT_PROFILES_FILE:-$_ibrl_root/src/ibrl_controller/ibrl_controller/fastdds_loopback.xml}"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+fi
 # ROS_DOMAIN_ID is left as the user set it: `ibrl run` / `demo` use an exported one and pick a
 # free one (and print it) when none is set; tests always pick their own.
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$_ibrl_root/build/ros_log}"

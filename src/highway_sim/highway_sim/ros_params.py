@@ -58,12 +58,13 @@ def read_dataclass(node, cls, prefix: str = "", exclude: tuple[str, ...] = ()) -
 ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
 
 
-def refuse_unknown_parameters(node, see: str = "docs/parameters.md") -> None:
+def refuse_unknown_parameters(node, see: str = "docs/parameters.md", also=()) -> None:
     """rclpy silently ignores overrides (-p, params files) of undeclared names, so a typo
     (`spead`) would run with the default: raise ValueError naming them. Call it after the
-    node has declared every parameter."""
+    node has declared every parameter; ``also``: names another node composed in the same
+    process declares (a process-wide `-p` reaches every node in it)."""
     overrides = getattr(node, "_parameter_overrides", {})  # rclpy: this node's overrides
-    unknown = sorted(n for n in overrides
-                     if not node.has_parameter(n) and n not in ROS_OWN_PARAMETERS)  # fmt: skip
+    known = set(ROS_OWN_PARAMETERS) | set(also)
+    unknown = sorted(n for n in overrides if not node.has_parameter(n) and n not in known)
     if unknown:
         raise ValueError(f"unknown parameter(s) {', '.join(unknown)} (see {see})")

@@ -346,8 +346,10 @@ def make_nodes(args) -> list:
     )
     # the planner's model is over the controller's state features, whatever they are
     features = Parameter("features", value=list(controller.config.features))
+    declared = controller.list_parameters([], 0).names
     return [controller, make_planner_node(controller.core.learner, action_names=action_names,
-                                          parameter_overrides=[features])]  # fmt: skip
+                                          parameter_overrides=[features],
+                                          composed_parameters=declared)]  # fmt: skip
 
 
 def _on_exit(nodes) -> None:

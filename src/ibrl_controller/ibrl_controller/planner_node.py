@@ -54,12 +54,18 @@ NODE_PARAMETERS = {
 
 
 class PlannerNode(Node):
-    def __init__(self, learner: IBRLLearner | None = None, action_names=None, **kwargs):
+    def __init__(
+        self,
+        learner: IBRLLearner | None = None,
+        action_names=None,
+        composed_parameters=(),
+        **kwargs,
+    ):
         super().__init__("planner_node", **kwargs)
         for name, (default, doc) in NODE_PARAMETERS.items():
             self.declare_parameter(name, default, ros_convert.descriptor(doc))
         declare_dataclass(self, PlannerConfig)
-        refuse_unknown_parameters(self)
+        refuse_unknown_parameters(self, also=composed_parameters)
         self.config = PlannerConfig.from_dict(read_dataclass(self, PlannerConfig))
         if learner is None:
             path = self.get_parameter("load_checkpoint").value
@@ -150,7 +156,8 @@ class _PeriodEstimate:
 
 def make_planner_node(learner: IBRLLearner, **kwargs) -> PlannerNode:
     """The planner node on the controller's learner, for composition in one executor.
-    kwargs go to the node (context=, parameter_overrides=, action_names=...)."""
+    kwargs go to the node (context=, parameter_overrides=, action_names=, composed_parameters=:
+    the names the controller node declares, which a process-wide `-p` may set)."""
     return PlannerNode(learner=learner, **kwargs)
 
 

@@ -1,11 +1,17 @@
 """Keep ROS 2 traffic on this machine and away from other runs (tests, a demo, a user's).
 
 `isolate()` sets, for this process and the children it starts:
-  ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST   no DDS packet leaves loopback (Kilted ignores
-                                            ROS_LOCALHOST_ONLY)
+  FASTDDS_DEFAULT_PROFILES_FILE             fastdds_loopback.xml: every DDS socket bound to
+                                            127.0.0.1, shared memory on (unless the user set
+                                            a profile of their own)
+  ROS_AUTOMATIC_DISCOVERY_RANGE             SYSTEM_DEFAULT: the profile decides (LOCALHOST
+                                            limits where discovery looks, not the interfaces
+                                            DDS listens on, and adds sockets on 0.0.0.0)
   ROS_DOMAIN_ID                             the exported one if set (the user's choice);
                                             else one no other process here holds (a lock file)
   ROS_LOG_DIR                               a temporary folder, unless set
+
+IBRL_DDS_NETWORK=1 is the switch for multi-machine use: no profile, discovery range SUBNET.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import os
 import tempfile
 from pathlib import Path
 
+LOOPBACK_PROFILE = Path(__file__).with_name("fastdds_loopback.xml")
 DOMAIN_RANGE = range(10, 100)  # ids picked when none is exported
 VALID_DOMAINS = range(0, 102)  # valid ids on Linux with the default port mapping
 _LOCK_DIR = Path(tempfile.gettempdir()) / "ibrl-ros-domains"
@@ -58,7 +65,11 @@ def user_domain_id() -> int | None:
 def isolate(respect_user_domain: bool = True) -> int:
     """Set the isolation variables in os.environ (idempotent); returns the domain id: the
     exported ROS_DOMAIN_ID when ``respect_user_domain`` and one is set, else a free one."""
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if os.environ.get("IBRL_DDS_NETWORK") == "1":
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET"
+    else:
+        os.environ.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(LOOPBACK_PROFILE))
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
     if "IBRL_CLAIMED_DOMAIN" not in os.environ:
         user = user_domain_id() if respect_user_domain else None
         domain = user if user is not None else claim_domain_id()
