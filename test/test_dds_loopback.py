@@ -55,18 +55,24 @@ def node(name: str) -> list[str]:
 
 
 def test_running_nodes_listen_on_loopback_only(make_node, spin_until):
-    from ibrl_msgs.msg import TrialResult
+    from ibrl_msgs.msg import TrialResult, VehicleState
 
-    results = []
+    results, states = [], []
     observer = make_node("socket_observer")
-    observer.create_subscription(TrialResult, "/sim/trial_result", results.append, STATE_QOS)
+    result_sub = observer.create_subscription(
+        TrialResult, "/sim/trial_result", results.append, STATE_QOS
+    )
+    observer.create_subscription(VehicleState, "/vehicle/state", states.append, STATE_QOS)
     sim_argv = [*node("highway_sim_node"), "--params-file", str(CONFIG / "highway_sim.yaml"),
                 "-p", "max_trial_time:=2.0", "-p", "max_trials:=1"]  # fmt: skip
-    with ros_process(sim_argv) as sim, ros_process(node("handcoded_controller_node")) as ctrl:
-        assert spin_until(lambda: len(results) == 1, 60.0), "the nodes did not talk"
-        pids = {"simulator": sim.pid, "controller": ctrl.pid, "test": os.getpid()}
-        seen = {name: bound_addresses(pid) for name, pid in pids.items()}
-        stop_process(sim), stop_process(ctrl)
+    with ros_process(sim_argv) as sim:
+        # the controller starts once this observer hears the simulator: no result is missed
+        assert spin_until(lambda: states and result_sub.get_publisher_count() > 0, 60.0)
+        with ros_process(node("handcoded_controller_node")) as ctrl:
+            assert spin_until(lambda: len(results) == 1, 60.0), "the nodes did not talk"
+            pids = {"simulator": sim.pid, "controller": ctrl.pid, "test": os.getpid()}
+            seen = {name: bound_addresses(pid) for name, pid in pids.items()}
+            stop_process(sim), stop_process(ctrl)
     for name, addresses in seen.items():
         assert addresses, f"{name}: no socket found"
         assert all(is_local(a) for a in addresses), (name, sorted(addresses))
