@@ -343,7 +343,7 @@ def test_info_lists_topics_counts_rates_and_trials(bag, capsys):
     assert "/test/VehicleState" in out and "ibrl_msgs/msg/VehicleState" in out
     assert "Trials:       3" in out and sample(message_class("TrialResult"), 0).track in out
     assert format_info(info) in out
-    assert main(["bag", "info", str(bag.parent / "missing")]) == 1
+    assert main(["bag", "info", str(bag.parent / "missing")]) == 2
 
 
 # ---- replay core ----------------------------------------------------------------------------

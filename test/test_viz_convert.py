@@ -201,7 +201,7 @@ def test_cli_converts_notes_missing_topics_and_skips_open_without_display(
     assert read_rrd(tmp_path / "bag.rrd")[drive.VEHICLE].rows == 30
     assert main(["rerun", str(tmp_path / "nothing")]) == 2
     (tmp_path / "empty").mkdir()
-    assert main(["rerun", str(tmp_path / "empty"), "-o", str(tmp_path / "x.rrd")]) == 1
+    assert main(["rerun", str(tmp_path / "empty"), "-o", str(tmp_path / "x.rrd")]) == 2
     assert "cannot open bag" in capsys.readouterr().err
 
 

@@ -42,19 +42,34 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def expected_errors() -> tuple[type[BaseException], ...]:
+    """What a user's input can cause (a bad value, a missing or damaged file): one line and
+    exit status 2. Anything else is a bug and keeps its traceback."""
+    import yaml
+
+    from ibrl_controller.bag.reader import BagError
+    from ibrl_controller.learner.checkpoint import CheckpointError
+    from ibrl_controller.learner.config import ConfigError
+    from ibrl_controller.ros_isolation import DomainError
+
+    return (ConfigError, CheckpointError, DomainError, BagError, FileNotFoundError,
+            IsADirectoryError, yaml.YAMLError)  # fmt: skip
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0 if args.verb is None else 2
-    from ibrl_controller.learner.config import ConfigError
-    from ibrl_controller.ros_isolation import DomainError
-
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, DomainError) as exc:  # expected: a bad value, named in the message
-        print(f"ibrl {args.verb}: error: {exc}", file=sys.stderr)
+    except expected_errors() as exc:  # a bad value or file, named in the message
+        print(f"ibrl {args.verb}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

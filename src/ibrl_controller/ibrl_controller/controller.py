@@ -28,6 +28,7 @@ import numpy as np
 
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner.config import ConfigError
 
 # The default state: one look-ahead feature, sign(xi) sqrt|xi| with xi = y + 7 m sin(e); chosen
 # by the experiments of docs/results.md (it learned fastest and got closest to hand-coded).
@@ -257,5 +258,12 @@ def load_controller_params(path, overrides: dict[str, Any] | None = None) -> dic
 
 
 def load_controller_config(path, overrides: dict[str, Any] | None = None) -> ControllerConfig:
-    """The controller section of a ROS parameter file (config/ibrl_controller.yaml)."""
-    return controller_config_from_params(load_controller_params(path, overrides))
+    """The controller section of a ROS parameter file (config/ibrl_controller.yaml); a bad
+    value raises ConfigError naming it."""
+    params = load_controller_params(path, overrides)
+    try:
+        return controller_config_from_params(params)
+    except ConfigError:
+        raise
+    except ValueError as exc:  # e.g. an unknown feature: the configuration is what is wrong
+        raise ConfigError(str(exc)) from None

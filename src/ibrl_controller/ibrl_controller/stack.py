@@ -16,6 +16,7 @@ N-th trial ends, on Ctrl-C, or when a node dies.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import time
@@ -93,6 +94,19 @@ class StackProcess:
     name: str
     proc: subprocess.Popen
     log: Path
+
+    def reason(self) -> str:
+        """The node's own last word: the last log line that is not a ROS log record (a node
+        main prints its one-line reason to stderr before exiting 2)."""
+        try:
+            lines = self.log.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        said = [ln.strip() for ln in lines if ln.strip() and not ln.lstrip().startswith("[")]
+        starts = [i for i, ln in enumerate(said) if re.match(r"^[\w.-]+: ", ln)]
+        if starts:  # "<prog>: <reason>", possibly continued on the following lines
+            return " ".join(said[starts[-1] :])
+        return said[-1] if said else (lines[-1].strip() if lines else "")
 
 
 class Stack:

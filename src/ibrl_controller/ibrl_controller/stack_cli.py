@@ -22,6 +22,39 @@ DEMO_CONTROLLER_CONFIG = REPO / "config" / "ibrl_lane.yaml"
 console = Console(stderr=True)
 
 
+# ---- argument types: a bad value is an argparse error (one line, exit 2), not a traceback ----
+def _number(text: str, cast, low: float, inclusive: bool, what: str):
+    try:
+        value = cast(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: {what}") from None
+    if not math.isfinite(value) or value < low or (value == low and not inclusive):
+        raise argparse.ArgumentTypeError(f"{text!r}: {what}")
+    return value
+
+
+def count(text: str) -> int:
+    return _number(text, int, 1, True, "must be an integer >= 1")
+
+
+def seed(text: str) -> int:
+    return _number(text, int, 0, True, "must be an integer >= 0")
+
+
+def positive(text: str) -> float:
+    return _number(text, float, 0.0, False, "must be a finite number > 0")
+
+
+def non_negative(text: str) -> float:
+    return _number(text, float, 0.0, True, "must be a finite number >= 0")
+
+
+def _track_names() -> list[str]:
+    from highway_sim.track_library import TRACK_NAMES
+
+    return list(TRACK_NAMES)
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("train", help="train headless (no ROS): fast, thousands of trials")
     _add_run_args(p)
@@ -36,11 +69,11 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "demo", help="train on the default track through ROS, evaluate, record, visualise"
     )
-    p.add_argument("--trials", type=int, default=60)
-    p.add_argument("--trial-time", type=float, default=60.0)
-    p.add_argument("--track", default="oval")
-    p.add_argument("--speed", type=float, default=25.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=count, default=60)
+    p.add_argument("--trial-time", type=positive, default=60.0)
+    p.add_argument("--track", default="oval", choices=_track_names())
+    p.add_argument("--speed", type=positive, default=25.0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--runs-dir", default="runs")
     p.add_argument("--bags-dir", default=str(REPO / "bags"))
     p.set_defaults(func=cmd_demo)
@@ -48,25 +81,26 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("eval", help="evaluate a checkpoint on every track and speed")
     p.add_argument("checkpoint", help="learner checkpoint (learner.npz of a run folder)")
     p.add_argument("--config", default=str(DEFAULT_CONTROLLER_CONFIG))
-    p.add_argument("--tracks", nargs="+", default=["figure_eight", "oval", "winding"])
-    p.add_argument("--speeds", nargs="+", type=float, default=[15.0, 25.0, 35.0])
+    p.add_argument("--tracks", nargs="+", default=["figure_eight", "oval", "winding"],
+                   choices=_track_names())  # fmt: skip
+    p.add_argument("--speeds", nargs="+", type=positive, default=[15.0, 25.0, 35.0])
     p.add_argument("--dynamics", default="simple", choices=["simple", "complex"])
-    p.add_argument("--trials", type=int, default=2, help="trials per track and speed")
-    p.add_argument("--trial-time", type=float, default=200.0, help="[s] trial length")
-    p.add_argument("--seed", type=int, default=1000)
+    p.add_argument("--trials", type=count, default=2, help="trials per track and speed")
+    p.add_argument("--trial-time", type=positive, default=200.0, help="[s] trial length")
+    p.add_argument("--seed", type=seed, default=1000)
     p.set_defaults(func=cmd_eval)
 
 
 def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default=str(DEFAULT_CONTROLLER_CONFIG),
                    help="controller parameter file (ROS format)")  # fmt: skip
-    p.add_argument("--tracks", nargs="+", default=["oval"])
-    p.add_argument("--speeds", nargs="+", type=float, default=[25.0])
+    p.add_argument("--tracks", nargs="+", default=["oval"], choices=_track_names())
+    p.add_argument("--speeds", nargs="+", type=positive, default=[25.0])
     p.add_argument("--order", default="cycle", choices=["cycle", "random"])
     p.add_argument("--dynamics", default="simple", choices=["simple", "complex"])
-    p.add_argument("--trials", type=int, default=100)
-    p.add_argument("--trial-time", type=float, default=200.0, help="[s] maximum trial length")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=count, default=100)
+    p.add_argument("--trial-time", type=positive, default=200.0, help="[s] maximum trial length")
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--runs-dir", default="runs", help="run folders are made here")
     p.add_argument("--name", default="", help="run folder suffix (default: the verb)")
     p.add_argument("--planner", default="", metavar="STRATEGY",
@@ -86,8 +120,23 @@ def _add_stack_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rerun", default="", choices=["", "save", "serve", "spawn"],
                    help="live Rerun view: save to <run>/live.rrd, serve the web viewer on "
                    "127.0.0.1, or spawn the native viewer")  # fmt: skip
-    p.add_argument("--timeout", type=float, default=0.0,
+    p.add_argument("--timeout", type=non_negative, default=0.0,
                    help="[s] stop after this wall time (0 = none)")  # fmt: skip
+
+
+def _check_params_file(path: str) -> None:
+    """A ROS parameter file that a node would refuse at start: FileNotFoundError, or
+    ConfigError naming the file and the YAML problem."""
+    import yaml
+
+    from ibrl_controller.learner.config import ConfigError
+
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: not a ROS parameter file (no node sections)")
 
 
 def parse_overrides(items: list[str]) -> dict:
@@ -227,6 +276,7 @@ def cmd_run(args) -> int:
     overrides = parse_overrides(args.param)
     config = load_controller_config(args.config, overrides)  # fails early on a bad value
     user_domain_id()  # ... and on a bad exported ROS_DOMAIN_ID
+    _check_params_file(args.sim_config)  # ... and on a simulator file that does not parse
     run_dir = run_folder.make_run_dir(args.runs_dir, args.name or "run")
     sim_config = SimConfig(track=args.tracks[0], speed=args.speeds[0], dynamics=args.dynamics,
                            max_trial_time=args.trial_time, seed=args.seed)  # fmt: skip
@@ -289,20 +339,21 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
             spec.controller_params.setdefault("rerun_q_path", str(run_dir / "q_function.rrd"))
         ok = True
         try:
-            stack.start(
-                wait_recorder=lambda: monitor.wait_for(lambda: monitor.sees_node("recorder"), 15),
-                wait_sim=lambda: monitor.wait_for(lambda: monitor.sees_publisher(
+            stack.start(  # a node that dies while starting ends the wait (reported below)
+                wait_recorder=lambda: monitor.wait_for(
+                    lambda: monitor.sees_node("recorder") or stack.dead(), 15),
+                wait_sim=lambda: monitor.wait_for(lambda: stack.dead() or (monitor.sees_publisher(
                     "/sim/trial_result") and (not args.record or _recorder_subscribes(
-                        monitor, "/vehicle/state")), 15),
+                        monitor, "/vehicle/state"))), 15),
             )  # fmt: skip
             while len(rows) < args.trials:
                 monitor.spin_once(0.1)
                 dead = stack.dead()
                 if dead:
                     console.print(
-                        f"[red]{dead[0].name} node exited "
-                        f"(code {dead[0].proc.returncode}); log: {dead[0].log}"
-                    )
+                        f"[red]{dead[0].name} node exited (code {dead[0].proc.returncode}): "
+                        f"{dead[0].reason()}[/red]\n  log: {dead[0].log}", markup=True,
+                    )  # fmt: skip
                     ok = False
                     break
                 if args.timeout and time.monotonic() - t_start > args.timeout:

@@ -76,7 +76,7 @@ def _redrive(args: argparse.Namespace) -> int:
         report = redrive(args.bag, core)
     except (BagError, CheckpointError, ValueError, OSError) as exc:
         print(f"ibrl bag redrive: {exc}", file=sys.stderr)
-        return 1
+        return 2
     print(f"re-drive of {args.bag} with {args.checkpoint}: command minus recorded command")
     print(report.text())
     return 0
@@ -90,7 +90,7 @@ def _info(args: argparse.Namespace) -> int:
         info = bag_info(args.bag)
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return 2
     print(json.dumps(info.as_dict(), indent=2) if args.json else format_info(info))
     return 0
 
@@ -103,7 +103,7 @@ def _recover(args: argparse.Namespace) -> int:
         report = recover_bag(args.bag, keep_backup=not args.no_backup)
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return 2
     print(report.text())
     if not report.repaired:
         print("nothing to repair: every file is intact (metadata.yaml rewritten)")

@@ -116,7 +116,7 @@ def play(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
         bag = BagReader(args.bag)
     except (BagError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 1
+        return 2
     stop = threading.Event()
     previous = {
         sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
@@ -142,7 +142,7 @@ def play(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
             player = Player(bag, config, publish, publish_clock if config.clock else None)
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
-            return 1
+            return 2
         for name in player.topics:
             topic = bag.topics[name]
             try:
@@ -152,7 +152,7 @@ def play(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
                     f"error: cannot publish {name}: no Python type {topic.type} ({exc})",
                     file=sys.stderr,
                 )
-                return 1
+                return 2
             pubs[name] = node.create_publisher(cls, name, _qos_for(topic))
         if config.clock:
             clock_pub = node.create_publisher(Clock, CLOCK_TOPIC, 10)

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         report = convert_bag(args.bag, out, style=DriveStyle(trail_every=args.trail_every))
     except (ValueError, RuntimeError) as exc:
         print(f"ibrl rerun: {exc}", file=sys.stderr)
-        return 1
+        return 2
     for note in report.notes():
         print(f"note: {note}", file=sys.stderr)
     total = report.read_s + report.write_s
