@@ -10,7 +10,7 @@ import sys
 
 from rclpy.node import Node
 
-from highway_sim import ros_convert
+from highway_sim import msg_checks, ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.handcoded import HandcodedController, load_handcoded_gains
 from highway_sim.ros_params import refuse_unknown_parameters
@@ -29,6 +29,8 @@ class StepAnsweringNode(Node):
         super().__init__(name, **kwargs)
         self.sync = StepSynchronizer(require_reward=False, require_tracking=require_tracking)
         self.last_command: VehicleCommand | None = None
+        self.rejected = 0  # input messages dropped (msg_checks)
+        self.unsafe = 0  # commands the controller computed but that were not finite
         self.pub = self.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
         self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
         self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
@@ -36,20 +38,38 @@ class StepAnsweringNode(Node):
     def command(self, obs) -> tuple[float, float]:
         raise NotImplementedError
 
+    def _accepted(self, topic: str, msg) -> bool:
+        """False (and counted, with a throttled warning) for a message msg_checks refuses."""
+        problem = msg_checks.problem(msg)
+        if problem:
+            self.rejected += 1
+            self.get_logger().warning(
+                f"rejected {topic} of trial {msg.trial} step {msg.step}: {problem} "
+                f"({self.rejected} rejected so far)", throttle_duration_sec=5.0,
+            )  # fmt: skip
+        return not problem
+
     def _on_state(self, msg: VehicleState) -> None:
+        if not self._accepted("/vehicle/state", msg):
+            return
         if self.sync.is_repeat(msg) and self.last_command is not None:
             self.pub.publish(self.last_command)  # the simulator did not get it: re-send
             return
         self._answer(self.sync.add("state", msg))
 
     def _on_lane(self, msg: LaneGeometry) -> None:
-        self._answer(self.sync.add("lane", msg))
+        if self._accepted("/lane/geometry", msg):
+            self._answer(self.sync.add("lane", msg))
 
     def _answer(self, parts) -> None:
         if parts is None:
             return
         obs = ros_convert.observation_from_msgs(parts.state, parts.lane, parts.tracking)
-        steering, acceleration = self.command(obs)
+        steering, acceleration, unsafe = msg_checks.clamp_command(*self.command(obs))
+        if unsafe:  # never published
+            self.unsafe += 1
+            self.get_logger().warning("non-finite command replaced by (0, 0)",
+                                      throttle_duration_sec=5.0)  # fmt: skip
         self.last_command = ros_convert.command_msg(parts.state, steering, acceleration)
         self.pub.publish(self.last_command)
 

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 from rclpy.node import Node
 
-from highway_sim import ros_convert
+from highway_sim import msg_checks, ros_convert
 from highway_sim.ros_params import declare_dataclass, read_dataclass, refuse_unknown_parameters
 from highway_sim.sim_node import STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
@@ -138,20 +138,20 @@ class IBRLControllerNode(Node):
         if self.newest_state is None or self.newest_state[:2] != (msg.trial, msg.step):
             self.newest_state_wall = time.monotonic()
         self.newest_state = (msg.trial, msg.step, msg.header.stamp)
-        problem = _state_problem(msg)
+        problem = msg_checks.problem(msg)
         if not problem:
             received = (info or {}).get("received_timestamp") or time.time_ns()
             self._state_received = ((msg.trial, msg.step), received)
         self._take("state", msg, problem)
 
     def _on_lane(self, msg: LaneGeometry) -> None:
-        self._take("lane", msg, _lane_problem(msg))
+        self._take("lane", msg, msg_checks.problem(msg))
 
     def _on_reward(self, msg: Reward) -> None:
         self._take("reward", msg, _reward_problem(msg))
 
     def _on_tracking(self, msg: Tracking) -> None:
-        self._take("tracking", msg, ros_convert.tracking_problem(msg))
+        self._take("tracking", msg, msg_checks.problem(msg))
 
     def _take(self, kind: str, msg, problem: str) -> None:
         if problem:
@@ -211,6 +211,11 @@ class IBRLControllerNode(Node):
             self._publish_stats(parts.state)
 
     def _publish_command(self, state: VehicleState, steering: float, acceleration: float):
+        steering, acceleration, unsafe = msg_checks.clamp_command(steering, acceleration)
+        if unsafe:  # the core never computes one; the guard makes the contract unconditional
+            self.rejected += 1
+            self.get_logger().error("non-finite command replaced by (0, 0)",
+                                    throttle_duration_sec=5.0)  # fmt: skip
         self.last_command = ros_convert.command_msg(state, steering, acceleration)
         self.pub_command.publish(self.last_command)
         received = self._state_received
@@ -288,43 +293,18 @@ class IBRLControllerNode(Node):
         path = self.node_params["checkpoint_path"]
         if path and self.core.learning:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            self.core.learner.save(path)
+            try:
+                self.core.learner.save(path)
+            except CheckpointError as exc:  # the previous checkpoint stays as it was
+                self.get_logger().error(str(exc))
+                return
             self.get_logger().info(f"checkpoint: {path} ({self.core.learner.q.count} instances)")
 
 
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
-
-
-def _state_problem(msg: VehicleState) -> str:
-    fields = ("x", "y", "heading", "speed", "yaw_rate", "lateral_velocity", "steering_angle",
-              "acceleration")  # fmt: skip
-    bad = [f for f in fields if not math.isfinite(getattr(msg, f))]
-    if bad:
-        return f"non-finite {', '.join(bad)}"
-    return "negative speed" if msg.speed < 0 else ""
-
-
-def _lane_problem(msg: LaneGeometry) -> str:
-    fields = ("lateral_offset", "heading_error", "curvature", "target_speed", "lane_width",
-              "road_half_width", "arc_length", "track_length")  # fmt: skip
-    bad = [f for f in fields if not math.isfinite(getattr(msg, f))]
-    bad += [f for f in ("preview_curvature", "preview_distance")
-            if not all(math.isfinite(v) for v in getattr(msg, f))]  # fmt: skip
-    if bad:
-        return f"non-finite {', '.join(bad)}"
-    if len(msg.preview_curvature) != len(msg.preview_distance):
-        return "preview_curvature and preview_distance differ in length"
-    if msg.target_speed < 0 or msg.lane_width <= 0:
-        return f"target_speed {msg.target_speed} < 0 or lane_width {msg.lane_width} <= 0"
-    return ""
-
-
 def _reward_problem(msg: Reward) -> str:
-    if not math.isfinite(msg.reward):
-        return f"reward={msg.reward}"
-    if msg.truncated and not msg.terminal:
-        return "truncated without terminal"
+    problem = msg_checks.problem(msg)
+    if problem:
+        return problem
     if msg.step == 0:
         return "a reward for a trial's first state (it has none)"
     return ""

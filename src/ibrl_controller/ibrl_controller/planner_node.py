@@ -34,7 +34,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from highway_sim import ros_convert
+from highway_sim import msg_checks, ros_convert
 from highway_sim.ros_params import declare_dataclass, read_dataclass, refuse_unknown_parameters
 from highway_sim.sim_node import STATE_QOS
 from ibrl_controller.controller import LANE_FEATURES
@@ -108,8 +108,14 @@ class PlannerNode(Node):
             # the spare time: until shortly before the next state is due
             margin = float(self.get_parameter("deadline_margin").value)
             p.budget.cfg.time = max(0.0, period - margin) if period > 0 else 0.0
-        ok = p.observe(np.asarray(msg.state), np.asarray(msg.action), msg.reward,
-                       np.asarray(msg.next_state), msg.terminal)  # fmt: skip
+        problem = msg_checks.problem(msg)
+        if problem:  # counted and reported as the core's own rejections are
+            p.stats.rejected += 1
+            p.last_rejection = problem
+            ok = False
+        else:
+            ok = p.observe(np.asarray(msg.state), np.asarray(msg.action), msg.reward,
+                           np.asarray(msg.next_state), msg.terminal)  # fmt: skip
         if not ok:
             self.get_logger().warning(
                 f"dropped transition of trial {msg.trial}: {p.last_rejection}",

@@ -40,22 +40,14 @@ class TrackingControllerNode(StepAnsweringNode):
             self.controller = TrackingPDController(load_pd_gains(path) if path else None)
         else:
             self.controller = IDMController()
-        self.rejected = 0
         self.create_subscription(Tracking, "/sim/tracking", self._on_tracking, STATE_QOS)
 
     def command(self, obs) -> tuple[float, float]:
         return self.controller.command(obs)
 
     def _on_tracking(self, msg: Tracking) -> None:
-        problem = ros_convert.tracking_problem(msg)
-        if problem:
-            self.rejected += 1
-            self.get_logger().warning(
-                f"rejected /sim/tracking of trial {msg.trial} step {msg.step}: {problem}",
-                throttle_duration_sec=5.0,
-            )
-            return
-        self._answer(self.sync.add("tracking", msg))
+        if self._accepted("/sim/tracking", msg):
+            self._answer(self.sync.add("tracking", msg))
 
 
 def main(argv: list[str] | None = None) -> int:

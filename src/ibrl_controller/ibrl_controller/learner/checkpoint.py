@@ -53,6 +53,9 @@ def _collect(prefix: str, arrays: dict, meta: dict) -> dict:
 def save_learner(agent: IBRLLearner, path: str | Path) -> None:
     path = Path(path)
     q = agent.q
+    problem = q.value_problem()
+    if problem:  # such a file could never be loaded: keep the previous checkpoint instead
+        raise CheckpointError(f"checkpoint {path}: not saved, the learner holds {problem}")
     arrays: dict[str, np.ndarray] = {}
     values: dict = {}
     _flatten("memory", q.memory.state_dict(), arrays, values)
@@ -187,6 +190,9 @@ def load_learner(path: str | Path) -> IBRLLearner:
         q.index.set_projection(q._projection(), q._state_block())
         q.index.load_state_dict(_collect("index", arrays, values))
         q.size_bound.load_state_dict(_collect("size_bound", arrays, values))
+        problem = q.value_problem()
+        if problem:
+            raise fail(f"the learner in it holds {problem}")
         relevance = _collect("relevance", arrays, values)
         if relevance:  # (absent from checkpoints written before relevance.py)
             agent.relevance.load_state_dict(relevance)

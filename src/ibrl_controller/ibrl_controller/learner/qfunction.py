@@ -27,8 +27,14 @@ from .schedules import per_instance_alpha
 Listener = Callable[[str, np.ndarray, np.ndarray | None], None]
 
 
+# Inputs beyond this magnitude are refused: no state, action, reward or value of a control task
+# comes near it, and sums and squares of such numbers would overflow to inf.
+ABSURD = 1e9
+
+
 def check_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray:
-    """Float array with the given trailing shape and only finite entries, else ValueError."""
+    """Float array with the given trailing shape and only finite entries within +-ABSURD,
+    else ValueError."""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -39,6 +45,8 @@ def check_array(name: str, value, shape_tail: tuple[int, ...]) -> np.ndarray:
         )
     if not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains non-finite values (NaN or inf)")
+    if arr.size and np.abs(arr).max() > ABSURD:
+        raise ValueError(f"{name}: contains values beyond +-{ABSURD:g} ({np.abs(arr).max():g})")
     return arr
 
 
@@ -47,8 +55,8 @@ def check_scalar(name: str, value) -> float:
         v = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{name}: not a number ({value!r})") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: must be finite, got {v}")
+    if not math.isfinite(v) or abs(v) > ABSURD:
+        raise ValueError(f"{name}: must be finite and within +-{ABSURD:g}, got {v}")
     return v
 
 
@@ -486,12 +494,23 @@ class QFunction:
             self.state_dim,
         )
 
+    def value_problem(self) -> str:
+        """'' when every stored instance and value is finite and within +-ABSURD, else what is
+        wrong (save and load refuse such a learner)."""
+        ids = self.memory.alive_ids()
+        x, q = self.memory.x[ids], self.memory.q[:, ids]
+        for name, arr in (("instance", x), ("Q value", q)):
+            bad = int(np.count_nonzero(~np.isfinite(arr) | (np.abs(arr) > ABSURD)))
+            if bad:
+                return f"{bad} non-finite or absurd {name} entries (of {arr.size})"
+        return ""
+
     def check_consistency(self) -> None:
         """Raise AssertionError if memory, index and counters disagree (tests, debugging)."""
         mem = self.memory
         ids = mem.alive_ids()
         assert mem.count == len(ids), "count != alive"
-        assert np.all(np.isfinite(mem.x[ids])) and np.all(np.isfinite(mem.q[:, ids]))
+        assert not self.value_problem(), self.value_problem()
         assert np.allclose(mem.z[ids], self.to_z(mem.x[ids])), "stale z"
         assert not set(mem.free) & set(ids.tolist()), "alive slot in free list"
         if hasattr(self.index, "tree_ids"):

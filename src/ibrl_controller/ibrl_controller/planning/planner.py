@@ -18,6 +18,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ..learner.qfunction import ABSURD
 from .budget import Budget, BudgetConfig
 from .dbn import DBNModel
 from .kernel_sweep import KernelSweep
@@ -252,7 +253,8 @@ class Planner:
 
     # ------------------------------------------------------------------ experience
     def check(self, s, a, r, s2) -> str:
-        """'' if the transition is usable, else why not (dims or non-finite values)."""
+        """'' if the transition is usable, else why not (dims, non-finite or absurd values:
+        beyond the learner's ABSURD bound the model's sums would overflow)."""
         ds, da = self.q.state_dim, self.q.action_dim
         for name, v, n in (("state", s, ds), ("action", a, da), ("next_state", s2, ds)):
             arr = np.asarray(v, dtype=float) if np.ndim(v) else None
@@ -260,8 +262,10 @@ class Planner:
                 return f"{name}: expected {n} values, got shape {np.shape(v)}"
             if not np.all(np.isfinite(arr)):
                 return f"{name}: non-finite values"
-        if not np.isfinite(float(r)):
-            return f"reward: non-finite ({r})"
+            if np.abs(arr).max(initial=0.0) > ABSURD:
+                return f"{name}: values beyond +-{ABSURD:g}"
+        if not np.isfinite(float(r)) or abs(float(r)) > ABSURD:
+            return f"reward: non-finite or beyond +-{ABSURD:g} ({r})"
         return ""
 
     def observe(self, s, a, r: float, s2, terminal: bool = False) -> bool:
