@@ -15,7 +15,8 @@ from highway_sim.dynamics import DYNAMICS_NAMES
 PREVIEW_MAX = 64  # most preview samples in a LaneGeometry
 VECTOR_MAX = 256  # most entries of a Transition's state / action
 STRING_MAX = 256  # longest name (track, dynamics) accepted
-HEADING = 3.1416  # [rad] angles are wrapped to (-pi, pi]
+HEADING = 7.0  # [rad] a yaw is meaningful mod 2 pi (> 2 pi: not every sender wraps it)
+ANGLE_ERROR = 3.2  # [rad] heading errors are wrapped to (-pi, pi]
 
 # message type -> field -> (low, high); arrays: every entry
 BOUNDS: dict[str, dict[str, tuple[float, float]]] = {
@@ -27,7 +28,7 @@ BOUNDS: dict[str, dict[str, tuple[float, float]]] = {
     },
     "LaneGeometry": {
         "arc_length": (0.0, 1e7), "track_length": (1e-3, 1e7), "lateral_offset": (-100.0, 100.0),
-        "heading_error": (-HEADING, HEADING), "lane_width": (0.5, 50.0),
+        "heading_error": (-ANGLE_ERROR, ANGLE_ERROR), "lane_width": (0.5, 50.0),
         "road_half_width": (0.25, 100.0), "target_speed": (0.0, 100.0),
         "curvature": (-1.0, 1.0), "preview_distance": (0.0, 1e4),
         "preview_curvature": (-1.0, 1.0),

@@ -8,7 +8,7 @@ float64 trial_time         # [s] simulated time since the start of the trial (= 
 string dynamics            # vehicle model in use: "simple" or "complex"
 float64 x                  # [m] rear-axle reference point, world frame (accepted: -1e+06 .. 1e+06)
 float64 y                  # [m] rear-axle reference point, world frame (accepted: -1e+06 .. 1e+06)
-float64 heading            # [rad] yaw of the body axis, CCW from +x, wrapped to (-pi, pi] (accepted: -3.1416 .. 3.1416)
+float64 heading            # [rad] yaw of the body axis, CCW from +x, wrapped to (-pi, pi] (accepted: -7 .. 7)
 float64 speed              # [m/s] longitudinal speed along the body axis, >= 0 (accepted: 0 .. 100)
 float64 yaw_rate           # [rad/s] CCW positive (accepted: -10 .. 10)
 float64 lateral_velocity   # [m/s] body-frame lateral velocity, left positive (0 for simple dynamics) (accepted: -50 .. 50)
