@@ -168,6 +168,7 @@ class Report:
     bad_outputs: list[str] = field(default_factory=list)
     alive: bool = False
     exit_code: int | None = None
+    rejected: int = 0  # the largest drop count the node's own stats reported
     checkpoint_loads: bool | None = None
     bag_readable: bool | None = None
     log_tail: str = ""
@@ -241,6 +242,7 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
     def seen(topic):
         def on(msg):
             rep.outputs += 1
+            rep.rejected = max(rep.rejected, int(getattr(msg, "rejected", 0)))
             problem = output_problem(topic, msg)
             if problem and len(rep.bad_outputs) < 20:
                 rep.bad_outputs.append(problem)
@@ -347,6 +349,7 @@ def main() -> int:
               f"{rep.exit_code}, problems {problems or 'none'}", flush=True)  # fmt: skip
         summary[f"{name}_messages_sent"] = rep.sent
         summary[f"{name}_bad_outputs"] = len(rep.bad_outputs)
+        summary[f"{name}_rejected_in_stats"] = rep.rejected
         summary[f"{name}_survived"] = not problems
         summary[f"{name}_publisher_cpu_s"] = round(time.process_time() - cpu, 1)
     print(json.dumps(summary))

@@ -23,3 +23,5 @@ def test_node_survives_hostile_input(name):
     assert hostile_input.report_problems(rep) == []
     if hostile_input.TARGETS[name].outputs:
         assert rep.outputs > 0, f"{name} published nothing: the check saw no output"
+    if name in ("controller", "planner"):  # their stats count what they dropped
+        assert rep.rejected > 0

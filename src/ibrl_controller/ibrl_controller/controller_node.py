@@ -248,6 +248,7 @@ class IBRLControllerNode(Node):
         msg.td_error = float(learner.stats.last_td_error)
         msg.q_estimate = float(getattr(learner.stats, "last_q", 0.0))
         msg.step_time = self.step_time
+        msg.rejected = self.rejected
         self.pub_stats.publish(msg)
 
     def _watchdog(self) -> None:

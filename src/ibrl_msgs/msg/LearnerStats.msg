@@ -11,3 +11,4 @@ float64 td_error           # [1] last prediction error E = Q(s,a) - (r + gamma Q
 float64 q_estimate         # [1] Q(s_t, a_t) of the last action
 float64 step_time          # [s] wall time of the last learning step (policy + update)
 string mode                # "learn" or "evaluate"
+uint64 rejected            # input messages and steps dropped since start (bad values: highway_sim/msg_checks.py)
