@@ -108,3 +108,26 @@ def stop_process(proc: subprocess.Popen, grace: float = 5.0) -> str:
 def python_module(module: str, *args: str) -> list[str]:
     """argv running `module` with this interpreter."""
     return [sys.executable, "-m", module, *args]
+
+
+def assert_each_exits_2_naming(cases: dict[str, tuple[list[str], list[str]]], timeout=90.0):
+    """Start every `name -> (argv, words)` process at once (in this test's domain); each must
+    exit with status 2, no traceback, and every word in its stderr."""
+    import pytest
+
+    procs = {
+        name: subprocess.Popen(
+            argv, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        )
+        for name, (argv, _) in cases.items()
+    }
+    for name, proc in procs.items():
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail(f"{name}: the node did not exit on a bad parameter")
+        assert proc.returncode == 2, (name, out, err)
+        assert "Traceback" not in err, (name, err)
+        for word in cases[name][1]:
+            assert word in err, (name, word, err)

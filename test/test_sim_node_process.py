@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from highway_sim.sim_node import STATE_QOS
-from ros_harness import ros_env, ros_process, stop_process
+from ros_harness import assert_each_exits_2_naming, ros_env, ros_process, stop_process
 
 pytestmark = pytest.mark.ros
 
@@ -112,22 +112,7 @@ def test_a_bad_parameter_exits_2_with_a_message_naming_it(tmp_path):
         "file": ([*sim_argv(), "--params-file", str(bad_file)], ["dt"]),
         "gains": ([*gains_argv, "-p", f"gains_file:={NO_FILE}"], [NO_FILE]),
     }
-    procs = {
-        name: subprocess.Popen(
-            argv, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-        for name, (argv, _) in cases.items()
-    }
-    for name, proc in procs.items():
-        try:
-            out, err = proc.communicate(timeout=60)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            pytest.fail(f"{name}: the node did not exit on a bad parameter")
-        assert proc.returncode == 2, (name, out, err)
-        assert "Traceback" not in err, (name, err)
-        for word in cases[name][1]:
-            assert word in err, (name, word, err)
+    assert_each_exits_2_naming(cases, timeout=60.0)
 
 
 def test_the_executables_have_a_help_text():

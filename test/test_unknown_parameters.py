@@ -4,13 +4,12 @@ with the defaults)."""
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import pytest
 from ament_index_python.packages import get_package_prefix
 
-from ros_harness import ros_env
+from ros_harness import assert_each_exits_2_naming
 
 pytestmark = pytest.mark.ros
 
@@ -40,21 +39,6 @@ def test_every_node_refuses_unknown_parameter_names(tmp_path):
         "controller": ([executable("ibrl_controller", "ibrl_controller_node"), "--ros-args",
                         "-p", "learner.gama:=0.9"], ["learner.gama"]),
     }  # fmt: skip
-    procs = {
-        name: subprocess.Popen(
-            argv, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-        )
-        for name, (argv, _) in cases.items()
-    }
-    for name, proc in procs.items():
-        try:
-            out, err = proc.communicate(timeout=90)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            pytest.fail(f"{name}: the node did not exit on an unknown parameter")
-        assert proc.returncode == 2, (name, out, err)
-        assert "Traceback" not in err, (name, err)
-        assert "unknown parameter" in err, (name, err)
-        for word in cases[name][1]:
-            assert word in err, (name, word, err)
+    assert_each_exits_2_naming({n: (argv, ["unknown parameter", *words])
+                                for n, (argv, words) in cases.items()})  # fmt: skip
     assert not list(tmp_path.glob("ibrl_*"))  # the recorder opened no bag
