@@ -45,6 +45,7 @@ CASES = [  # argv (after the verb), words the reason must hold
     (["bag", "info", "{d}/badbag"], ["x.mcap"]),
     (["bag", "recover", "{d}/badbag"], ["nothing could be recovered"]),
     (["rerun", "{d}/badbag"], ["badbag"]),
+    (["rerun", "{d}/badbag", "--serve", "--web-port", "99999"], ["99999", "1-65535"]),
 ]
 
 

@@ -12,6 +12,17 @@ from pathlib import Path
 TRAIL_EVERY = 10
 
 
+def port(text: str) -> int:
+    """A TCP port number (argparse type: a bad one is a one-line error, exit 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: not a port number") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{value}: a port is in 1-65535")
+    return value
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "rerun",
@@ -32,8 +43,8 @@ def register(subparsers) -> None:
         action="store_true",
         help="serve the web viewer on 127.0.0.1 and print its URL (Ctrl-C stops)",
     )
-    p.add_argument("--web-port", type=int, default=None, help="web viewer port (default: free)")
-    p.add_argument("--grpc-port", type=int, default=None, help="gRPC port (default: free)")
+    p.add_argument("--web-port", type=port, default=None, help="web viewer port (default: free)")
+    p.add_argument("--grpc-port", type=port, default=None, help="gRPC port (default: free)")
     p.add_argument(
         "--trail-every",
         type=int,
