@@ -131,3 +131,24 @@ def assert_each_exits_2_naming(cases: dict[str, tuple[list[str], list[str]]], ti
         assert "Traceback" not in err, (name, err)
         for word in cases[name][1]:
             assert word in err, (name, word, err)
+
+
+@contextlib.contextmanager
+def sim_driven_by(make_node, spin_until, sim_argv: list[str], controller_argv: list[str],
+                  trials: int, timeout: float = 30.0):  # fmt: skip
+    """Start the simulator, then (once an observer hears it, so no trial result is missed)
+    the controller; yields (sim, controller, results, states) after `trials` trial results."""
+    from highway_sim.sim_node import STATE_QOS
+    from ibrl_msgs.msg import TrialResult, VehicleState
+
+    results, states = [], []
+    node = make_node("process_observer")
+    result_sub = node.create_subscription(TrialResult, "/sim/trial_result", results.append,
+                                          STATE_QOS)  # fmt: skip
+    node.create_subscription(VehicleState, "/vehicle/state", states.append, STATE_QOS)
+    with ros_process(sim_argv) as sim:
+        # the simulator waits (re-sending its first state) until the controller comes
+        assert spin_until(lambda: states and result_sub.get_publisher_count() > 0, timeout)
+        with ros_process(controller_argv) as ctrl:
+            assert spin_until(lambda: len(results) == trials, timeout), "the loop did not finish"
+            yield sim, ctrl, results, states

@@ -13,8 +13,7 @@ from pathlib import Path
 import pytest
 from ament_index_python.packages import get_package_prefix
 
-from highway_sim.sim_node import STATE_QOS
-from ros_harness import ros_env, ros_process, stop_process
+from ros_harness import ros_env, sim_driven_by, stop_process
 
 pytestmark = pytest.mark.ros
 
@@ -55,24 +54,14 @@ def node(name: str) -> list[str]:
 
 
 def test_running_nodes_listen_on_loopback_only(make_node, spin_until):
-    from ibrl_msgs.msg import TrialResult, VehicleState
-
-    results, states = [], []
-    observer = make_node("socket_observer")
-    result_sub = observer.create_subscription(
-        TrialResult, "/sim/trial_result", results.append, STATE_QOS
-    )
-    observer.create_subscription(VehicleState, "/vehicle/state", states.append, STATE_QOS)
     sim_argv = [*node("highway_sim_node"), "--params-file", str(CONFIG / "highway_sim.yaml"),
                 "-p", "max_trial_time:=2.0", "-p", "max_trials:=1"]  # fmt: skip
-    with ros_process(sim_argv) as sim:
-        # the controller starts once this observer hears the simulator: no result is missed
-        assert spin_until(lambda: states and result_sub.get_publisher_count() > 0, 60.0)
-        with ros_process(node("handcoded_controller_node")) as ctrl:
-            assert spin_until(lambda: len(results) == 1, 60.0), "the nodes did not talk"
-            pids = {"simulator": sim.pid, "controller": ctrl.pid, "test": os.getpid()}
-            seen = {name: bound_addresses(pid) for name, pid in pids.items()}
-            stop_process(sim), stop_process(ctrl)
+    ctrl_argv = node("handcoded_controller_node")
+    with sim_driven_by(make_node, spin_until, sim_argv, ctrl_argv, trials=1, timeout=60.0) as loop:
+        sim, ctrl, _, _ = loop
+        pids = {"simulator": sim.pid, "controller": ctrl.pid, "test": os.getpid()}
+        seen = {name: bound_addresses(pid) for name, pid in pids.items()}
+        stop_process(sim), stop_process(ctrl)
     for name, addresses in seen.items():
         assert addresses, f"{name}: no socket found"
         assert all(is_local(a) for a in addresses), (name, sorted(addresses))

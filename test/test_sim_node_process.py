@@ -12,7 +12,13 @@ from pathlib import Path
 import pytest
 
 from highway_sim.sim_node import STATE_QOS
-from ros_harness import assert_each_exits_2_naming, ros_env, ros_process, stop_process
+from ros_harness import (
+    assert_each_exits_2_naming,
+    ros_env,
+    ros_process,
+    sim_driven_by,
+    stop_process,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -43,24 +49,12 @@ def sim_argv(*params: str) -> list[str]:
 
 
 def test_the_handcoded_node_drives_the_simulator_through_whole_trials(make_node, spin_until):
-    from ibrl_msgs.msg import TrialResult, VehicleState
-
-    results, states = [], []
-    node = make_node("process_observer")
-    result_sub = node.create_subscription(
-        TrialResult, "/sim/trial_result", results.append, STATE_QOS
-    )
-    node.create_subscription(VehicleState, "/vehicle/state", states.append, STATE_QOS)
     gains = f"gains_file:={CONFIG / 'handcoded.yaml'}"
     controller_argv = [*executable("handcoded_controller_node"), "--ros-args", "-p", gains]
     argv = sim_argv("track:=winding", "speed:=30", "max_trial_time:=3.0", "max_trials:=2")
-    with ros_process(argv) as sim:
-        # the simulator waits (re-sending its first state) until the controller comes; it
-        # only comes once this observer hears the simulator, so no trial result is missed
-        assert spin_until(lambda: states and result_sub.get_publisher_count() > 0, 30.0)
-        with ros_process(controller_argv) as ctrl:
-            assert spin_until(lambda: len(results) == 2, 30.0), "the loop did not finish"
-            sim_out, ctrl_out = stop_process(sim), stop_process(ctrl)
+    with sim_driven_by(make_node, spin_until, argv, controller_argv, trials=2) as loop:
+        sim, ctrl, results, states = loop
+        sim_out, ctrl_out = stop_process(sim), stop_process(ctrl)
     assert sim.returncode == 0 and ctrl.returncode == 0, sim_out + ctrl_out
     assert "Traceback" not in sim_out + ctrl_out
     assert [r.termination_reason for r in results] == ["timeout", "timeout"]
