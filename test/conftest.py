@@ -3,13 +3,11 @@ before rclpy is ever initialised."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
-import ros_harness
+import ros_harness  # (pyproject.toml puts test/ on the path)
 
 ros_harness.isolate_process()
 

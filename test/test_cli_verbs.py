@@ -74,6 +74,7 @@ def test_bad_exported_domain_is_refused_in_one_line(tmp_path, capsys, monkeypatc
     assert not any(tmp_path.iterdir())
 
 
+@pytest.mark.ros
 @pytest.mark.slow  # three ROS processes: ~20 s on a loaded 2-core machine
 def test_run_through_ros(tmp_path):
     runs, bags = tmp_path / "runs", tmp_path / "bags"
@@ -87,6 +88,7 @@ def test_run_through_ros(tmp_path):
     assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
 
 
+@pytest.mark.ros
 @pytest.mark.slow  # the stack, an evaluation and a Rerun conversion: ~25 s
 def test_demo(tmp_path):
     pytest.importorskip("ibrl_controller.viz.convert", reason="the Rerun converter")

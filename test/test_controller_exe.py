@@ -17,6 +17,8 @@ from ibrl_controller.learner import IBRLLearner
 from ibrl_msgs.msg import LearnerStats, TrialResult
 from ros_harness import Collector, ros_env, stop_process
 
+pytestmark = pytest.mark.ros  # starts real rclpy nodes
+
 EXE = Path(sys.prefix) / "lib" / "ibrl_controller" / "ibrl_controller_node"
 
 

@@ -30,6 +30,8 @@ from ibrl_msgs.msg import (
 )
 from ros_harness import Collector
 
+pytestmark = pytest.mark.ros  # starts real rclpy nodes
+
 # Two tracks in a seeded random order, trials short enough that some time out (truncated)
 # and some leave the road (terminal): every branch of the trial loop runs.
 TRACKS, SPEEDS, ORDER, SEED = ["oval", "winding"], [25.0, 30.0], "random", 3

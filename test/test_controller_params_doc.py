@@ -6,7 +6,10 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+import pytest
 from rclpy.parameter import Parameter
+
+pytestmark = pytest.mark.ros  # starts real rclpy nodes
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -5,13 +5,8 @@ controller) or a readable bag (the recorder)."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 import hostile_input
+import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

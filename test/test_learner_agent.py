@@ -1,10 +1,7 @@
 """The DoIBRLStep agent (Figure 1): episodes, terminal/truncated transitions, evaluate mode,
 input validation that never corrupts the memory, the over-estimation remedy, Gymnasium."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 import pytest

@@ -1,10 +1,7 @@
 """Save / load: identical predictions, actions and continuation (RNG); atomic writes; corrupt,
 truncated or incompatible files are refused with a clear error."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import json
 

@@ -1,10 +1,8 @@
 """Learner config: defaults file, unknown keys, out-of-range values; schedules."""
 
-import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src" / "ibrl_controller"))
 
 import pytest  # noqa: E402
 

@@ -2,10 +2,7 @@
 in region B, the instance-based Q keeps its error on A, while a global linear approximator and a
 small MLP trained the same way (online SGD) degrade."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 

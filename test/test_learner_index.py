@@ -1,10 +1,7 @@
 """The kd-tree index stays exact (equals brute force) under any add/remove/average/rebuild
 sequence; candidate sets for the beam search contain every possible neighbour."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 from hypothesis import given, settings

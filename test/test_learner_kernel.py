@@ -1,9 +1,6 @@
 """Kernel regression, its gradients (action, Sigma) and the TD update (Eq. 2)."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 import pytest

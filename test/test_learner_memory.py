@@ -1,10 +1,7 @@
 """Growth control (tau_d, epsilon gates), the size bound (averaging by score, FIFO, LRU) and
 memory growth (Section 1.3)."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 import pytest

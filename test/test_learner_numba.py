@@ -4,10 +4,6 @@ scores, the TD update and dirty marking; and a checkpoint taken in the middle of
 incremental rebuild continues identically."""
 
 import copy
-import sys
-from pathlib import Path
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 import pytest

@@ -1,9 +1,6 @@
 """argsup by beam search (Section 1.2): global maximum of a multimodal Q, ties, 2-D actions."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_controller"))
 
 import numpy as np
 import pytest
@@ -89,7 +86,6 @@ def test_textbook_step_of_the_benchmark_selects_the_same_actions():
     compares two implementations of the same step."""
     import argparse
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
     import bench_learner_step as bench
 
     args = argparse.Namespace(k=24, beams=4, rebuild_every=64)
@@ -112,7 +108,6 @@ def test_benchmark_replays_take_the_same_actions():
     only the step's own cost if every replay takes exactly the same steps (it checks)."""
     import argparse
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
     import bench_learner_step as bench
 
     args = argparse.Namespace(k=24, beams=4, rebuild_every=16, replays=2, steps=40, warmup=5)

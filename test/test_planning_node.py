@@ -17,6 +17,8 @@ from rclpy.parameter import Parameter
 from ibrl_controller.controller import ControllerConfig, ControllerCore
 from ros_harness import Collector, ros_env
 
+pytestmark = pytest.mark.ros  # starts real rclpy nodes
+
 LANE = ("lateral_offset", "heading_error", "curvature", "preview_curvature_2")
 
 

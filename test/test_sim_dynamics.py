@@ -1,12 +1,8 @@
 """Vehicle models: the paper's simple model, the complex sedan's low-speed limit and friction."""
 
 import math
-import sys
-from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 from highway_sim.dynamics import (
     DYNAMICS_NAMES,

@@ -1,14 +1,10 @@
 """The Gymnasium environment over the simulator core."""
 
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 import highway_sim.gym_env  # noqa: F401  (registers the ids)
 

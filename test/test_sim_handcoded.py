@@ -2,12 +2,9 @@
 within measured RMS bounds, and behaves as the paper reports on the complex dynamics."""
 
 import math
-import sys
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 from highway_sim.handcoded import (
     HandcodedController,

@@ -2,12 +2,9 @@
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 from highway_sim.config import (
     load_sim_config,

@@ -1,14 +1,10 @@
 """Track geometry: arcs and clothoids against closed forms, projection, built-in tracks."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.special import fresnel
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 from highway_sim.track import Segment, Track, wrap_angle
 from highway_sim.track_library import TRACK_NAMES, make_track, resolve_track

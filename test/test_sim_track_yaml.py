@@ -1,11 +1,8 @@
 """Custom tracks from YAML: the example file loads; malformed files fail with clear messages."""
 
-import sys
 from pathlib import Path
 
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 from highway_sim.simulator import SimConfig, Simulator
 from highway_sim.track import load_track_yaml

@@ -1,9 +1,6 @@
 """The hill-climbing tuner improves poor gains and writes a loadable gains file."""
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "highway_sim"))
 
 from highway_sim.handcoded import HandcodedGains, load_handcoded_gains
 from highway_sim.tune import evaluate, hill_climb, main
