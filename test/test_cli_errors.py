@@ -73,3 +73,10 @@ def test_a_failed_run_prints_the_nodes_own_reason(tmp_path, capsys):
     assert rc == 1
     said = " ".join(err.split())  # the console wraps long lines
     assert "sim node exited (code 2)" in said and "dt must be a finite number" in said
+
+
+def test_overrides_read_exponent_numbers_as_numbers():
+    from ibrl_controller.stack_cli import parse_overrides
+
+    got = parse_overrides(["learner.tie_tolerance=1e-4", "a=-2.5E3", "track=oval", "n=3"])
+    assert got == {"learner.tie_tolerance": 1e-4, "a": -2500.0, "track": "oval", "n": 3}

@@ -127,16 +127,10 @@ def planning(strategy: str) -> Callable[[int, argparse.Namespace], Learner]:
 
 
 def parse_overrides(items: list[str]) -> dict:
-    """`-p NAME=VALUE` items (values parsed as YAML) as a dict."""
-    import yaml
+    """`-p NAME=VALUE` items as a dict (the `ibrl` CLI's parser: values as YAML, 1e-4 a number)."""
+    from ibrl_controller.stack_cli import parse_overrides as parse
 
-    out = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"-p expects NAME=VALUE, got {item!r}")
-        out[name.strip()] = yaml.safe_load(value)
-    return out
+    return parse(items)
 
 
 PLANNING = ("prioritized_sweeping", "dyna", "forward", "backward")

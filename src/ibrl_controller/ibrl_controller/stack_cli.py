@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -139,7 +140,12 @@ def _check_params_file(path: str) -> None:
         raise ConfigError(f"{path}: not a ROS parameter file (no node sections)")
 
 
+_EXPONENT_FLOAT = re.compile(r"^[+-]?(\d+\.?\d*|\.\d+)[eE][+-]?\d+$")
+
+
 def parse_overrides(items: list[str]) -> dict:
+    """`-p NAME=VALUE` items as a dict, each value parsed as YAML; `1e-4` is a number too
+    (YAML 1.1 reads an exponent without a dot as a string)."""
     import yaml
 
     out = {}
@@ -147,7 +153,10 @@ def parse_overrides(items: list[str]) -> dict:
         if "=" not in item:
             raise SystemExit(f"-p expects NAME=VALUE, got {item!r}")
         name, value = item.split("=", 1)
-        out[name.strip()] = yaml.safe_load(value)
+        parsed = yaml.safe_load(value)
+        if isinstance(parsed, str) and _EXPONENT_FLOAT.match(parsed.strip()):
+            parsed = float(parsed)
+        out[name.strip()] = parsed
     return out
 
 
