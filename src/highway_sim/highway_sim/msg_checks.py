@@ -69,12 +69,14 @@ def _out_of_bounds(msg, bounds: dict[str, tuple[float, float]]) -> list[str]:
 def problem(msg) -> str:
     """'' when every checked field of msg is within its bounds, else what is wrong (one line)."""
     kind = type(msg).__name__
+    structure = _structure_problem(kind, msg)  # first: a 10,000-entry array is not scanned
+    if structure:
+        return structure
     bad = _out_of_bounds(msg, BOUNDS.get(kind, {}))
     if bad:
-        shown = {n: getattr(msg, n) for n in bad}
-        text = ", ".join(f"{n}={_short(v)}" for n, v in shown.items())
+        text = ", ".join(f"{n}={_short(getattr(msg, n))}" for n in bad)
         return f"non-finite or out of bounds: {text}"
-    return _structure_problem(kind, msg)
+    return ""
 
 
 def _structure_problem(kind: str, msg) -> str:

@@ -8,7 +8,6 @@ a headless run sees.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -46,7 +45,6 @@ __all__ = [
     "road_msg",
     "state_msg",
     "tracking_msg",
-    "tracking_problem",
     "traffic_msg",
     "trial_result_msg",
 ]
@@ -160,17 +158,6 @@ def tracking_msg(obs, t: float) -> Tracking:
         if f.name != "lead_id":
             setattr(msg, f.name, float(getattr(tr, f.name)))
     return msg
-
-
-TRACKING_FIELDS = ("gap", "relative_speed", "lead_speed", "lead_acceleration", "desired_gap",
-                   "gap_error", "time_gap", "standstill_distance")  # fmt: skip
-
-
-def tracking_problem(msg: Tracking) -> str:
-    """'' if every gap field is finite, else what is wrong: non-finite gap data never reaches a
-    controller (docs/traffic.md)."""
-    bad = [f for f in TRACKING_FIELDS if not math.isfinite(getattr(msg, f))]
-    return f"non-finite {', '.join(bad)}" if bad else ""
 
 
 def tracking_from_msg(msg: Tracking):

@@ -109,10 +109,8 @@ class PlannerNode(Node):
             margin = float(self.get_parameter("deadline_margin").value)
             p.budget.cfg.time = max(0.0, period - margin) if period > 0 else 0.0
         problem = msg_checks.problem(msg)
-        if problem:  # counted and reported as the core's own rejections are
-            p.stats.rejected += 1
-            p.last_rejection = problem
-            ok = False
+        if problem:
+            ok = p.reject(problem)
         else:
             ok = p.observe(np.asarray(msg.state), np.asarray(msg.action), msg.reward,
                            np.asarray(msg.next_state), msg.terminal)  # fmt: skip

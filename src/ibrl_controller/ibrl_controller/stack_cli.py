@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -315,7 +316,9 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
         planner="" if getattr(args, "planner", "") in ("", "none") else args.planner,
         planner_config=getattr(args, "planner_config", str(DEFAULT_PLANNER_CONFIG)),
     )  # fmt: skip
-    exported = "ROS_DOMAIN_ID" in os.environ and "IBRL_CLAIMED_DOMAIN" not in os.environ
+    from ibrl_controller.ros_isolation import user_domain_id
+
+    exported = "IBRL_CLAIMED_DOMAIN" not in os.environ and user_domain_id() is not None
     stack = Stack(spec, run_dir)
     console.print(f"  ROS_DOMAIN_ID={stack.domain} ({'exported' if exported else 'a free one'})")
     rows: list[dict] = []
@@ -361,7 +364,7 @@ def run_stack(args, overrides: dict, run_dir: Path, bag_name: str) -> tuple[list
                 if dead:
                     console.print(
                         f"[red]{dead[0].name} node exited (code {dead[0].proc.returncode}): "
-                        f"{dead[0].reason()}[/red]\n  log: {dead[0].log}", markup=True,
+                        f"{escape(dead[0].reason())}[/red]\n  log: {dead[0].log}",
                     )  # fmt: skip
                     ok = False
                     break

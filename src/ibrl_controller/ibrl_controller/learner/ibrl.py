@@ -81,8 +81,7 @@ class IBRLLearner:
         self._prev_action: np.ndarray | None = None
         self.relevance = Relevance(
             state_dim, self.q.action_dim, config.relevance_t, config.relevance_effect,
-            config.relevance_warmup,
-            config.relevance_every,
+            config.relevance_warmup, config.relevance_every,
         )  # fmt: skip
         # eligibility trace: the neighbour sets of earlier steps (slots, weights, birth stamps)
         n, k = max(config.trace_length - 1, 0), config.k_neighbours

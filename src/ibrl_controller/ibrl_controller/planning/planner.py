@@ -278,13 +278,7 @@ class Planner:
         except (TypeError, ValueError) as exc:
             problem = f"not numeric ({exc})"
         if problem:
-            self.stats.rejected += 1
-            self.last_rejection = problem
-            now = time.monotonic()
-            if now - self._warned_at > 5.0:
-                self._warned_at = now
-                _log.warning("planner: dropped a transition: %s", problem)
-            return False
+            return self.reject(problem)
         s, a, s2 = (np.asarray(v, dtype=float).copy() for v in (s, a, s2))
         self.model.observe(s, a, float(r), s2, bool(terminal))
         self.successors.tick()
@@ -294,6 +288,17 @@ class Planner:
         self.stats.transitions += 1
         self.stats.model_error = self.model.error
         return True
+
+    def reject(self, problem: str) -> bool:
+        """Drop a transition for ``problem`` (also one a node's message check refused): counted
+        in stats.rejected, a throttled warning. Returns False (observe's answer)."""
+        self.stats.rejected += 1
+        self.last_rejection = problem
+        now = time.monotonic()
+        if now - self._warned_at > 5.0:
+            self._warned_at = now
+            _log.warning("planner: dropped a transition: %s", problem)
+        return False
 
     # ------------------------------------------------------------------ planning
     def plan(self) -> PlannerStats:
