@@ -11,6 +11,8 @@ planner_node:
     batch_size: 256           # batched: rows of largest |delta| backed up per batch
     refreshes: 8              # batched: successor argsups re-searched per slice (time mode: per batch)
     stale_distance: 0.25      # batched: successor move [kernel units] that marks its argsup stale
+    outcomes: "model"         # batched / dyna: (s', r, terminal) from model | observed_reward | observed
+    samples_capacity: 50000   # dyna with observed outcomes: the last N real transitions replayed
     reward_max: 0.0           # the task's reward bound (lane following: every reward <= 0)
     budget_time: 0.005        # [s] planning slice per control step (budget_mode time)
     until_next_state: false   # budget_mode time: plan until deadline_margin before the next state is due

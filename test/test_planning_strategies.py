@@ -317,3 +317,86 @@ def test_planning_controller_trains_headless(strategy):
     assert planner.stats.updates > 0 and planner.model.error < 0.5
     core.learner.q.check_consistency()
     assert run()[0] == rewards  # same seed, same result
+
+
+def sweep_on_a_quadratic_reward(outcomes: str, steps: int = 300, strategy="prioritized_sweeping"):
+    """Real learner steps on pos' = clip(pos + 0.3 move), reward -pos'^2, with a DBN whose
+    reward node is linear in pos (it cannot fit the reward) and the batched sweep planning."""
+    cfg = LearnerConfig(value_estimator="single", bandwidth=0.1, scaling="ranges",
+                        sigma_mode="off", tau_d=0.05, epsilon_initial=0.5)  # fmt: skip
+    learner = IBRLLearner(1, [-1.0], [1.0], cfg, [-2.0], [2.0], seed=0)
+    model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"], ridge=1e-6)
+    pc = PlannerConfig(strategy=strategy, outcomes=outcomes, budget_updates=8, samples_capacity=200)
+    planner = Planner(learner, model, pc.strategy, pc.budget(), pc)
+    rng = np.random.default_rng(1)
+    for t in range(steps):  # the controller's order: act on s', then observe (s, a, r, s')
+        if t % 30 == 0:
+            learner.begin_episode()
+            s = rng.uniform(-2, 2, 1)
+            a = learner.step(s, 0.0)
+        s2 = np.clip(s + 0.3 * a, -2.0, 2.0)
+        r = float(-s2[0] ** 2)
+        a2 = learner.step(s2, r)
+        planner.observe(s, a, r, s2, False)
+        planner.plan()
+        s, a = s2, a2
+    return learner, planner
+
+
+@pytest.mark.parametrize("outcomes", ["model", "observed_reward", "observed"])
+def test_batched_sweep_rows_use_the_configured_outcomes(outcomes):
+    """observed_reward: every row of an instance stored by a real step carries that step's
+    reward (exactly -pos'^2 of its own x); observed: its successor too; model: the linear
+    reward node's prediction, which misses the quadratic. An instance added without a real
+    transition (as averaging makes them) falls back to the model."""
+    learner, planner = sweep_on_a_quadratic_reward(outcomes)
+    sw, mem = planner.sweep, learner.q.memory
+    ids = mem.alive_ids()
+    x = mem.x[ids]
+    true_next = np.clip(x[:, 0] + 0.3 * x[:, 1], -2.0, 2.0)
+    reward_error = np.abs(sw.reward[ids] - (-(true_next**2)))
+    next_error = np.abs(sw.next_state[ids, 0] - true_next)
+    if outcomes == "model":
+        assert sw.stats.observed == 0 and reward_error.max() > 0.1
+    else:
+        assert sw.stats.observed == len(ids) > 20
+        assert reward_error.max() == 0.0
+        assert (next_error.max() == 0.0) == (outcomes == "observed")
+    new = learner.q.add_instances(np.array([[0.5, 0.0]]), np.zeros(1))
+    planner.plan()
+    S2, R, _ = planner.model.predict(np.array([[0.5]]), np.array([[0.0]]))
+    assert sw.reward[new[0]] == R[0] and sw.next_state[new[0], 0] == S2[0, 0]
+    learner.q.check_consistency()
+
+
+def test_unknown_outcomes_are_refused():
+    with pytest.raises(ValueError, match="outcomes='replay'"):
+        PlannerConfig(outcomes="replay")
+
+
+@pytest.mark.parametrize("outcomes", ["observed_reward", "observed"])
+def test_dyna_with_observed_outcomes_replays_recorded_transitions(outcomes):
+    """Dyna's sample model keeps the last samples_capacity real transitions and backs up their
+    observed reward (and successor, with observed) instead of the model's prediction."""
+    learner, planner = sweep_on_a_quadratic_reward(outcomes, steps=300, strategy="dyna")
+    samples = planner.samples
+    assert samples.count == 300 and len(samples) == 200  # the last 200 of 300
+    true_next = np.clip(samples.x[:, 0] + 0.3 * samples.x[:, 1], -2.0, 2.0)
+    np.testing.assert_array_equal(samples.next_state[:, 0], true_next)
+    np.testing.assert_array_equal(samples.reward, -(true_next**2))
+    x, s2, r, _ = samples.draw(np.random.default_rng(0))
+    if outcomes == "observed":
+        pick = (s2, r, True)  # a terminal outcome: the target is its reward alone
+        backup = planner.propagate(x, pick)
+        assert backup.target == r and np.array_equal(backup.next_state, s2)
+    else:
+        backup = planner.propagate(x, (None, r, False))
+        S2, _, _ = planner.model.predict(x[None, :1], x[None, 1:])
+        assert np.array_equal(backup.next_state, S2[0])
+    assert planner.stats.updates > 0
+    learner.q.check_consistency()
+
+
+def test_model_outcomes_keep_no_samples():
+    _, planner = sweep_on_a_quadratic_reward("model", steps=40, strategy="dyna")
+    assert planner.samples is None and planner.stats.transitions == 40

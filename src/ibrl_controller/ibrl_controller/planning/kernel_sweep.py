@@ -20,6 +20,13 @@ larger memory (the pass over every row then costs as much as the backups it choo
 double estimator is van Hasselt's pairing:
 table t selects a*_t, the other table evaluates it ("clipped": the min of the tables evaluates).
 
+Where a row's outcome comes from (``outcomes``): ``model`` (the paper: the DBN predicts
+s'_i, r_i and the terminal flag), ``observed_reward`` (the DBN predicts s'_i; r_i and the
+terminal flag are the ones observed on the real transition that stored the instance) or
+``observed`` (s'_i too: Ormoneit & Sen's sample transitions). An instance without a recorded
+real transition (one made by instance averaging, or stored before a checkpoint was loaded)
+falls back to the model's prediction.
+
 The expensive part is the argsup. It is cached per row and re-searched by priority
 (``refreshes`` rows per slice): rows never searched first, then rows whose cache went stale
 (a neighbour was removed, the model moved s'_i by more than ``stale_distance`` kernel units,
@@ -53,7 +60,13 @@ _SLOT_ARRAYS = (
     ("searched_at", True, None, np.int64, 0),  # batch count of the last search
     ("searched_state", True, "ds", np.float64, 0.0),  # s'_i the cache was searched at
     ("last_delta", True, None, np.float64, 0.0),
+    ("seen_birth", False, None, np.int64, -1),  # the instance its real outcome was seen for
+    ("seen_next", False, "ds", np.float64, 0.0),
+    ("seen_reward", False, None, np.float64, 0.0),
+    ("seen_term", False, None, bool, False),
 )
+
+OUTCOMES = ("model", "observed_reward", "observed")
 
 
 @dataclass
@@ -65,6 +78,7 @@ class SweepStats:
     refreshes: int = 0  # argsup re-searches
     rows: int = 0  # rows with a valid successor (last batch)
     unsupported: int = 0  # rows skipped: no instance near the successor (last batch)
+    observed: int = 0  # alive rows whose outcome is a recorded real transition
     mean_abs_delta: float = 0.0  # over the rows of the last batch
     max_abs_delta: float = 0.0
 
@@ -130,14 +144,18 @@ class KernelSweep:
     def __init__(self, learner, model, batch_size: int = 256, refreshes: int = 8,
                  refresh_every: int = 20, stale_distance: float = 0.25,
                  require_support: bool = True, alpha_scale: float = 1.0,
-                 alpha_max: float = 0.5) -> None:  # fmt: skip
+                 alpha_max: float = 0.5, outcomes: str = "model") -> None:  # fmt: skip
+        if outcomes not in OUTCOMES:
+            raise ValueError(f"outcomes={outcomes!r}: must be one of {list(OUTCOMES)}")
         self.learner, self.q, self.model = learner, learner.q, model
+        self.outcomes = outcomes
         self.batch_size, self.refreshes = max(1, int(batch_size)), max(0, int(refreshes))
         self.refresh_every, self.stale_distance = max(1, int(refresh_every)), stale_distance
         self.require_support = require_support
         self.alpha_scale, self.alpha_max = alpha_scale, alpha_max
         self.stats = SweepStats()
         self._observations = 0
+        self._unseen_from = 0  # births before this were matched against a real transition
         self._predicted_at = -1  # observation count of the last batch prediction
         self._epoch = self.q.z_epoch
         self._parity = 0
@@ -163,6 +181,22 @@ class KernelSweep:
         """A real transition updated the model."""
         self._observations += 1
 
+    def record(self, s, a, r: float, s2, terminal: bool) -> None:
+        """Keep a real transition's outcome for the instance it stored, if the learner stored
+        one at (s, a) since the last call (outcomes other than ``model``)."""
+        mem = self.q.memory
+        slots = mem.born_since(self._unseen_from)
+        self._unseen_from = mem.next_birth
+        if self.outcomes == "model" or slots is None or len(slots) == 0:
+            return
+        if mem.capacity > self._cap:
+            self._alloc(mem.capacity)
+        x = np.concatenate([s, a])
+        slots = slots[np.all(mem.x[slots] == x, axis=1)]
+        self.seen_birth[slots] = mem.birth[slots]
+        self.seen_next[slots], self.seen_reward[slots], self.seen_term[slots] = s2, r, terminal
+        self.row_birth[slots] = -1  # predicted again with the outcome
+
     def sync(self) -> np.ndarray:
         """Rows for the alive instances: new ones predicted, all re-predicted when due, caches
         marked stale after a re-index or a large successor move. Returns the alive slots."""
@@ -179,12 +213,19 @@ class KernelSweep:
             self._predict(todo)
         if due:
             self._predicted_at = self._observations
+        if self.outcomes != "model":
+            self.stats.observed = int(np.sum(self.seen_birth[ids] == mem.birth[ids]))
         return ids
 
     def _predict(self, slots: np.ndarray) -> None:
         q, mem, ds = self.q, self.q.memory, self.q.state_dim
         x = mem.x[slots]
         S2, R, T = self.model.predict(x[:, :ds], x[:, ds:])
+        if self.outcomes != "model":
+            seen = self.seen_birth[slots] == mem.birth[slots]
+            R[seen], T[seen] = self.seen_reward[slots[seen]], self.seen_term[slots[seen]]
+            if self.outcomes == "observed":
+                S2[seen] = self.seen_next[slots[seen]]
         bad = ~np.all(np.isfinite(S2), axis=1) | ~np.isfinite(R)
         S2[bad], R[bad], T[bad] = x[bad, :ds], np.nan, True  # skipped by every batch
         new = self.row_birth[slots] != mem.birth[slots]

@@ -21,8 +21,9 @@ import numpy as np
 from ..learner.qfunction import ABSURD
 from .budget import Budget, BudgetConfig
 from .dbn import DBNModel
-from .kernel_sweep import KernelSweep
+from .kernel_sweep import OUTCOMES, KernelSweep
 from .propagation import ValuePropagation
+from .samples import TransitionSamples
 from .strategies import BackwardSearch, Dyna, ForwardSearch, NoPlanning, Strategy
 from .successors import SuccessorIndex
 from .sweeping import PrioritizedSweeping
@@ -61,6 +62,8 @@ class PlannerConfig:
     batch_size: int = 256  # batched: backups per batch (the largest priorities)
     refreshes: int = 8  # batched: successor argsups re-searched per slice (time mode: per batch)
     stale_distance: float = 0.25  # batched: successor move [kernel units] that stales its argsup
+    outcomes: str = "model"  # batched, dyna: (s', r, term) from model|observed_reward|observed
+    samples_capacity: int = 50_000  # dyna with observed outcomes: real transitions kept
     reward_max: float = float("inf")  # the task's reward bound: the reward model never above it
     horizon: int = 5  # forward: simulated steps per rollout
     rollout_noise: float = 0.3  # forward: first-action noise of later rollouts (half-range)
@@ -88,12 +91,15 @@ class PlannerConfig:
             raise ValueError(f"strategy={self.strategy!r}: must be one of {list(STRATEGIES)}")
         if self.backup not in ("batched", "single"):
             raise ValueError(f"backup={self.backup!r}: must be 'batched' or 'single'")
+        if self.outcomes not in OUTCOMES:
+            raise ValueError(f"outcomes={self.outcomes!r}: must be one of {list(OUTCOMES)}")
         if int(self.refreshes) < 0:
             raise ValueError(f"refreshes={self.refreshes!r}: must be >= 0")
         if np.isnan(float(self.reward_max)):
             raise ValueError("reward_max: must be a number (.inf: no bound)")
         for name in ("horizon", "predecessors", "model_push_cap", "refresh_every",
-                     "index_shard", "maintenance_batch", "batch_size"):  # fmt: skip
+                     "index_shard", "maintenance_batch", "batch_size",
+                     "samples_capacity"):  # fmt: skip
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 1")
         for name in ("min_priority", "model_change_tol", "rollout_noise"):
@@ -220,10 +226,14 @@ class Planner:
                                           cfg.require_support)  # fmt: skip
         self.successors = SuccessorIndex(self.q, model, cfg.refresh_every, cfg.index_shard)
         self.sweep: KernelSweep | None = None
+        self.samples: TransitionSamples | None = None
+        if cfg.strategy == "dyna" and cfg.outcomes != "model":
+            self.samples = TransitionSamples(self.q.state_dim, self.q.action_dim,
+                                             cfg.samples_capacity)  # fmt: skip
         if cfg.strategy == "prioritized_sweeping" and cfg.backup == "batched":
             self.sweep = KernelSweep(learner, model, cfg.batch_size, cfg.refreshes,
                                      cfg.refresh_every, cfg.stale_distance, cfg.require_support,
-                                     cfg.alpha_scale, cfg.alpha_max)  # fmt: skip
+                                     cfg.alpha_scale, cfg.alpha_max, cfg.outcomes)  # fmt: skip
             self.strategy: Strategy = NoPlanning(self)
         else:
             self.strategy = STRATEGIES[cfg.strategy](self)
@@ -284,6 +294,9 @@ class Planner:
         self.successors.tick()
         if self.sweep is not None:
             self.sweep.tick()
+            self.sweep.record(s, a, float(r), s2, bool(terminal))
+        if self.samples is not None:
+            self.samples.add(s, a, float(r), s2, bool(terminal))
         self.strategy.on_observe(s, a, float(r), s2, bool(terminal))
         self.stats.transitions += 1
         self.stats.model_error = self.model.error
@@ -336,8 +349,8 @@ class Planner:
             if pick is None:
                 dry = True
                 break
-            x, slot = pick
-            result = self.propagate(x)
+            x, slot = pick[:2]
+            result = self.propagate(x, pick[2] if len(pick) > 2 else None)
             self.strategy.after_backup(x, slot, result)
             n += 1
         if dry and b.cfg.mode == "time":

@@ -84,11 +84,17 @@ class ValuePropagation:
         v = self.q.value_at(ids[0], d2[0], other)
         return v, a, bool(np.any(ids >= 0))
 
-    def __call__(self, x: np.ndarray) -> Backup:
+    def __call__(self, x: np.ndarray, outcome=None) -> Backup:
+        """Back up x. ``outcome`` = (s' or None, r, terminal): a recorded real transition's
+        (s' None: the model predicts it); None: the model predicts all three."""
         q, ds = self.q, self.q.state_dim
         s, a = x[:ds], x[ds:]
-        S2, R, T = self.model.predict(s[None], a[None])
-        s2, r, term = S2[0], float(R[0]), bool(T[0])
+        if outcome is None or outcome[0] is None:
+            S2, R, T = self.model.predict(s[None], a[None])
+            s2, r, term = S2[0], float(R[0]), bool(T[0])
+        if outcome is not None:
+            s2 = s2 if outcome[0] is None else np.asarray(outcome[0], float)
+            r, term = float(outcome[1]), bool(outcome[2])
         table, other = self._tables()
         target = r
         if not term:

@@ -48,7 +48,9 @@ class Strategy:
         """A planning slice starts (between two control steps), after the deferred work."""
 
     def next_pair(self) -> tuple[np.ndarray, int] | None:
-        """(x = [s, a], slot or -1) to simulate next, or None when there is nothing to do."""
+        """(x = [s, a], slot or -1) to simulate next, or None when there is nothing to do; a
+        third item, (s' or None, r, terminal), is an observed outcome to back up instead of
+        the model's."""
         return None
 
     def search_kind(self) -> str | None:
@@ -74,11 +76,18 @@ class NoPlanning(Strategy):
 
 
 class Dyna(Strategy):
-    """Sutton (1990): simulate uniformly random stored state-action pairs (the instances)."""
+    """Sutton (1990): simulate uniformly random stored state-action pairs (the instances), or,
+    with observed outcomes, replay uniformly random recorded real transitions."""
 
     name = "dyna"
 
     def next_pair(self):
+        samples = self.p.samples
+        if samples is not None:  # the sample model: a recorded real transition
+            if len(samples) == 0:
+                return None
+            x, s2, r, term = samples.draw(self.p.rng)
+            return x, -1, (s2 if self.p.cfg.outcomes == "observed" else None, r, term)
         mem = self.p.q.memory
         ids = mem.alive_ids()
         if len(ids) == 0:
