@@ -52,14 +52,15 @@ if ! stamp_ok requirements "$req_hash"; then
   echo "$req_hash" > "$STAMPS/requirements"
 fi
 # experiment-only packages (stable-baselines3 + CPU torch, for bench/experiments/peers.py and
-# forgetting.py): the CPU torch wheel comes from /opt/wheels (WHEELS=... to point elsewhere);
-# --no-deps because every dependency is pinned (see the file's header)
+# forgetting.py; ray, for every bench/experiments sweep): the CPU torch wheel comes from
+# /opt/wheels (WHEELS=... to point elsewhere); --no-deps because every dependency is pinned
+# (see the file's header)
 WHEELS="${WHEELS:-/opt/wheels}"
 exp_hash="$(hash_of requirements-experiments.txt)-$req_hash"
 if ! stamp_ok experiments "$exp_hash"; then
   compgen -G "$WHEELS/torch-2.13.0+cpu-*.whl" >/dev/null \
     || die "requirements-experiments.txt pins torch==2.13.0+cpu, whose wheel is not in $WHEELS (expected $WHEELS/torch-2.13.0+cpu-cp311-cp311-manylinux_2_28_x86_64.whl; set WHEELS=/dir/with/it)"
-  say "installing the experiment packages (stable-baselines3, CPU torch from $WHEELS)"
+  say "installing the experiment packages (stable-baselines3, ray, CPU torch from $WHEELS)"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps \
     --find-links "$WHEELS" -r "$ROOT/requirements-experiments.txt" \
     || die "pip install of requirements-experiments.txt failed"
