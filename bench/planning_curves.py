@@ -3,9 +3,10 @@
 
 Each (strategy, seed) run trains a fresh controller (config/ibrl_controller.yaml, seed replaced)
 with training.train; planning strategies run through PlanningController with a fixed update
-budget per control step (deterministic). Runs go to a process pool (2 workers by default).
-Writes a JSON of every trial (with the git commit and controller config), a PNG plot and a
-markdown table (printed, and into --table), rewritten after every finished run.
+budget per control step (deterministic). Runs are Ray tasks (bench/experiments/runner.py:
+--workers local CPUs, --address a cluster); each run's result is saved in <json>_runs/ as it
+finishes (the same command resumes, --fresh starts over). Writes a JSON of every trial (with the
+git commit and controller config), a PNG plot and a markdown table (printed, and into --table).
 
     .venv/bin/python bench/planning_curves.py --trials 25             # ~25-40 min on 2 shared cores
     .venv/bin/python bench/planning_curves.py --trials 10 --seeds 0   # smoke run
@@ -19,7 +20,6 @@ import json
 import os
 import sys
 import time
-from multiprocessing import get_context
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -27,24 +27,25 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src" / "ibrl_controller"))
 sys.path.insert(0, str(ROOT / "src" / "highway_sim"))
+sys.path.insert(0, str(ROOT / "bench" / "experiments"))
 
 import numpy as np  # noqa: E402
+import runner  # noqa: E402
 
 STRATEGIES = ("model_free", "dyna", "forward", "backward", "prioritized_sweeping")
 
 
-def run_one(args: tuple) -> dict:
-    strategy, seed, a = args
+def run_one(strategy: str, seed: int, a: dict) -> dict:
     from highway_sim.schedule import TrialSchedule
     from highway_sim.simulator import SimConfig, Simulator
-    from ibrl_controller.controller import ControllerCore, load_controller_config
+    from ibrl_controller.controller import ControllerCore, controller_config_from_params
     from ibrl_controller.planning import PlannerConfig, PlanningController
     from ibrl_controller.training import train
 
     sim = Simulator(
         SimConfig(track=a["track"], speed=a["speed"], max_trial_time=a["trial_time"]), seed=seed
     )
-    core = ControllerCore(load_controller_config(a["controller_config"], {"seed": seed}))
+    core = ControllerCore(controller_config_from_params({**a["controller_params"], "seed": seed}))
     ctl, planner = core, None
     if strategy != "model_free":
         cfg = PlannerConfig(strategy=strategy, budget_mode="updates",
@@ -65,8 +66,6 @@ def run_one(args: tuple) -> dict:
     if planner is not None:
         s = planner.stats
         out.update(updates=s.updates, skipped=s.skipped, model_error=s.model_error)
-    print(f"{strategy:>22} seed {seed}: last-10 mean {np.mean(out['reward'][-10:]):8.3f}  "
-          f"{out['wall']:6.0f} s", flush=True)  # fmt: skip
     return out
 
 
@@ -158,7 +157,7 @@ def write_outputs(results, a, title, done: bool) -> str:
     return table
 
 
-def main() -> None:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--trials", type=int, default=25)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -167,18 +166,17 @@ def main() -> None:
     ap.add_argument("--track", default="oval")
     ap.add_argument("--speed", type=float, default=25.0)
     ap.add_argument("--trial-time", type=float, default=60.0)
-    ap.add_argument("--workers", type=int, default=2)
+    runner.add_arguments(ap)
     ap.add_argument("--controller-config", type=Path, default=ROOT / "config/ibrl_controller.yaml")
     ap.add_argument("--from-json", action="store_true", help="only re-plot / re-tabulate --json")
     ap.add_argument("--json", type=Path, default=ROOT / "bench/results/planning_curves.json")
     ap.add_argument("--plot", type=Path, default=ROOT / "docs/img/planning_curves.png")
     ap.add_argument("--table", type=Path, default=ROOT / "bench/results/planning_curves.md")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     conf = {"trials": a.trials, "updates": a.updates, "track": a.track, "speed": a.speed,
             "trial_time": a.trial_time, "controller_config": str(a.controller_config)}  # fmt: skip
-    # longest runs first, so the pool's two workers finish together
+    # longest runs first, so the last ones to finish are short
     order = sorted(a.strategies, key=lambda s: s == "model_free")
-    tasks = [(st, seed, conf) for seed in a.seeds for st in order]  # every strategy early
     t0 = time.perf_counter()
     title = (f"{a.track} at {a.speed:g} m/s, {a.trial_time:g} s trials, "
              f"{a.updates} planning updates/step, seeds {a.seeds}")  # fmt: skip
@@ -190,22 +188,27 @@ def main() -> None:
         title = (f"{a.track} at {a.speed:g} m/s, {a.trial_time:g} s trials, "
                  f"{a.updates} planning updates/step, seeds {a.seeds}")  # fmt: skip
     else:
-        results = []
+        from ibrl_controller.controller import load_controller_config, load_controller_params
+
+        opts = runner.options(a)
+        load_controller_config(a.controller_config)  # a bad file fails here, before any run
+        # the file read once, at submission: an edit during the sweep cannot reach a run
+        params = {**conf, "controller_params": load_controller_params(a.controller_config)}
         prov = provenance(a.controller_config)
+        runs = [runner.Run(f"{st}-seed{seed}", run_one, (st, seed, params))
+                for seed in a.seeds for st in order]  # fmt: skip
         a.json.parent.mkdir(parents=True, exist_ok=True)
-        with get_context("spawn").Pool(a.workers) as pool:
-            for r in pool.imap_unordered(run_one, tasks):
-                results.append(r)  # saved as they come: a cut-short run keeps its results
-                a.json.write_text(
-                    json.dumps(
-                        {"config": conf, "seeds": a.seeds, "provenance": prov, "runs": results}
-                    )
-                )
-                write_outputs(results, a, title, done=False)
+        with runner.session(opts):
+            folder = a.json.with_name(f"{a.json.stem}_runs")
+            results = runner.run_sweep("planning_curves", runs, folder, opts).values
+        a.json.write_text(
+            json.dumps({"config": conf, "seeds": a.seeds, "provenance": prov, "runs": results})
+        )
     table = write_outputs(results, a, title, done=True)
     print(table)
     print(f"total {time.perf_counter() - t0:.0f} s; plot {a.plot}; data {a.json}; table {a.table}")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(runner.guarded(main))

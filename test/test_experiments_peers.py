@@ -101,7 +101,7 @@ def test_peers_schedule_trains_and_evaluates_on_every_figure4_cell():
     assert args.cells == [(t, v) for v in (15.0, 25.0, 35.0)
                           for t in ("figure_eight", "oval", "winding")]  # fmt: skip
     args.steps = 9 * 20  # nine 2 s trials of 0.1 s steps
-    out = peers.learner_job(("ibrl", 0, args, None))
+    out = peers.learner_job("ibrl", 0, args)
     cells = [(e["track"], e["speed"]) for e in out["episodes"]]
     assert cells[:9] == args.cells
     # the greedy cost is a sum over the nine cells' trials: it exceeds any one cell's cost

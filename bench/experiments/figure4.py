@@ -14,17 +14,21 @@ Outputs (in --out-dir, default docs/img):
   figure4_simple.md    table: final greedy reward per track/speed, ratio to hand-coded,
                        trials to reach 1.5x and 3x the hand-coded cost
   figure4_simple.json  every trial of every run (the raw data behind both)
+  figure4_simple_runs/ one result file per run, written as it finishes: the same command
+                       again resumes (finished runs kept; --fresh starts over)
 
     .venv/bin/python bench/experiments/figure4.py                 # model-free, 3 seeds x 120 trials
     .venv/bin/python bench/experiments/figure4.py --learners model_free prioritized_sweeping
     .venv/bin/python bench/experiments/figure4.py --smoke         # < 1 min
     .venv/bin/python bench/experiments/figure4.py --seeds 2 --trials 60 -p steering_range=0.05
+    .venv/bin/python bench/experiments/figure4.py --address HEAD:6379   # on a Ray cluster
 
 Learners are built by a factory (LEARNERS: name -> (seed, args) -> Learner): `model_free` is
 the controller core alone; `prioritized_sweeping`, `dyna`, `forward`, `backward` wrap the same
 core in ibrl_controller.planning.PlanningController with config/planner.yaml (`-P name=value`
 overrides), the planner working on the core's own learner between control steps. Every trial
 records the worker's CPU time, so the cost of planning per trial is measured in the same run.
+Runs are Ray tasks (runner.py: embedded Ray with --workers CPUs, or --address a cluster).
 """
 
 from __future__ import annotations
@@ -37,7 +41,6 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -48,6 +51,7 @@ for _pkg in ("ibrl_controller", "highway_sim"):
         sys.path.insert(0, str(ROOT / "src" / _pkg))
 
 import numpy as np  # noqa: E402
+import runner  # noqa: E402
 
 TRACKS = ("figure_eight", "oval", "winding")
 SPEEDS = (15.0, 25.0, 35.0)
@@ -158,7 +162,7 @@ def _sim(args, track: str, speed: float, seed: int):
     return Simulator(cfg, seed=seed)
 
 
-def _trial_rows(args, agent, seed: int, n: int, report=None, label="") -> list[dict]:
+def _trial_rows(args, agent, seed: int, n: int) -> list[dict]:
     from highway_sim.schedule import TrialSchedule
     from ibrl_controller.training import run_trial
 
@@ -180,8 +184,6 @@ def _trial_rows(args, agent, seed: int, n: int, report=None, label="") -> list[d
                 cpu=time.process_time() - cpu,
             )
         )
-        if report is not None:
-            report(label, seed, i + 1, s.total_reward)
     return rows
 
 
@@ -214,16 +216,14 @@ def _handcoded():
     return HandcodedAgent()
 
 
-def run_one(job: tuple) -> dict:
+def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
     """Train learner `name` with `seed`; the hand-coded controller on the same trials."""
-    name, seed, args, queue = job
-    report = lambda *m: queue.put(m)  # noqa: E731
     t0 = time.perf_counter()
     if name == "handcoded":
         rows = _trial_rows(args, _handcoded(), seed, args.trials)
         return dict(name=name, seed=seed, trials=rows, wall=time.perf_counter() - t0)
     learner = LEARNERS[name](seed, args)
-    rows = _trial_rows(args, learner.agent, seed, args.trials, report, name)
+    rows = _trial_rows(args, learner.agent, seed, args.trials)
     wall = time.perf_counter() - t0
     cfg = learner.core.cfg
     cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
@@ -438,30 +438,6 @@ def plot(results: list[dict], args, path: Path) -> None:
 
 
 # ---- main ----------------------------------------------------------------------------------
-def run_parallel(worker, jobs: list[tuple], workers: int, total: int, trials: int) -> list:
-    """worker((*job, queue)) for every job on a spawn pool of `workers` processes, in order,
-    one job at a time per process; progress lines from the (label, seed, trial, reward)
-    messages a worker puts on the queue (every trials/10 trials of each run)."""
-    ctx = get_context("spawn")
-    queue = ctx.Manager().Queue()
-    t0, done = time.perf_counter(), 0
-    with ctx.Pool(min(workers, len(jobs))) as pool:
-        pending = pool.map_async(worker, [(*job, queue) for job in jobs], chunksize=1)
-        while not pending.ready() or not queue.empty():
-            try:
-                label, seed, trial, reward = queue.get(timeout=0.5)
-            except Exception:  # queue.Empty (the manager's proxy raises the stdlib one)
-                continue
-            done += 1
-            if trial % max(1, trials // 10) == 0 or trial == trials:
-                print(
-                    f"  [{done:5d}/{total}] {label} seed {seed} trial {trial:4d} "
-                    f"reward {reward:9.4f}  {time.perf_counter() - t0:6.0f} s",
-                    flush=True,
-                )
-        return pending.get()
-
-
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--seeds", type=int, default=3, help="number of seeds (0..n-1)")
@@ -490,7 +466,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         metavar="NAME=VALUE",
         help="planner override (PlannerConfig field), for the planning learners",
     )
-    p.add_argument("--workers", type=int, default=2)
+    runner.add_arguments(p)
     p.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
     p.add_argument("--replot", metavar="JSON", help="only redraw the plot from a saved run")
@@ -504,11 +480,17 @@ def parse_args(argv=None) -> argparse.Namespace:
     return args
 
 
-def run_header(script: str, command: str, wall: float, workers: int, extra: str = "") -> str:
-    """First lines of a results table: the command that produced it, wall time, date."""
+def run_header(script: str, command: str, wall: float, where: str, extra: str = "",
+               sweep: runner.SweepResult | None = None) -> str:  # fmt: skip
+    """First lines of a results table: the command that produced it, wall time (of this
+    invocation; runs saved by an earlier one are counted), where it ran, CPU time, date."""
+    runs = ""
+    if sweep is not None:
+        saved = f", {sweep.reused} saved by an earlier invocation" if sweep.reused else ""
+        runs = f" {len(sweep.values)} runs{saved}, CPU time of the runs {sweep.cpu:.0f} s."
     return (
         f"Command: `.venv/bin/python bench/experiments/{script} {command}`  \n{extra}"
-        f"Wall time: {wall:.0f} s, {workers} workers. Date: {time.strftime('%Y-%m-%d')}.\n\n"
+        f"Wall time: {wall:.0f} s, {where}.{runs} Date: {time.strftime('%Y-%m-%d')}.\n\n"
     )
 
 
@@ -531,19 +513,19 @@ def main(argv=None) -> int:
         plot(saved["runs"], args, out / f"{args.stem}.png")
         return 0
     resolve_configs(args)
+    opts = runner.options(args)
     t0 = time.perf_counter()
-    # the longest runs (planning) first, one job at a time per worker: the pool balances
+    # the longest runs (planning) first, so the last ones to finish are short
     order = sorted(args.learners, key=lambda n: n == "model_free")
-    jobs = [(name, s, args) for name in order for s in range(args.seeds)]
-    jobs += [("handcoded", s, args) for s in range(args.seeds)]
-    total = len(args.learners) * args.seeds * args.trials
-    print(
-        f"figure4: {len(jobs)} runs on {args.workers} workers, {total} learning trials", flush=True
-    )
-    results = run_parallel(run_one, jobs, args.workers, total, args.trials)
+    runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args))
+            for name in [*order, "handcoded"] for s in range(args.seeds)]  # fmt: skip
+    with runner.session(opts):
+        sweep = runner.run_sweep("figure4", runs, out / f"{args.stem}_runs", opts)
+    results = sweep.values
     table, summary = analyse(results, args)
     command = " ".join(sys.argv[1:] if argv is None else argv)
-    header = run_header("figure4.py", command, time.perf_counter() - t0, args.workers)
+    header = run_header("figure4.py", command, time.perf_counter() - t0, runner.where(opts),
+                        sweep=sweep)  # fmt: skip
     write_report(out / args.stem, header, table,
                  dict(args=vars(args), summary=summary, runs=results))  # fmt: skip
     plot(results, args, out / f"{args.stem}.png")
@@ -553,4 +535,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(runner.guarded(main))

@@ -25,7 +25,9 @@ of the claim).
 
 Outputs (--out-dir, default docs/img): forgetting_simple.png (greedy cost on winding / hand-coded,
 against steps, every seed unsmoothed, phase boundary marked), forgetting_simple.md (the drop per
-learner and seed), forgetting_simple.json (every evaluation).
+learner and seed), forgetting_simple.json (every evaluation), forgetting_simple_runs/ (one result
+file per run as it finishes: the same command resumes, --fresh starts over). Runs are Ray tasks
+(runner.py: --workers, --address).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ sys.path.insert(0, str(HERE))
 import figure4 as f4  # noqa: E402
 import numpy as np  # noqa: E402
 import peers  # noqa: E402
+import runner  # noqa: E402
 
 LABELS = {
     "ibrl": "model-free IBRL",
@@ -59,11 +62,10 @@ def _cells(track: str, args) -> list[tuple[str, float]]:
     return [(track, float(v)) for v in args.speeds]
 
 
-def run_one(job: tuple) -> dict:
+def run_one(name: str, seed: int, args) -> dict:
     """One learner, one seed: phase A on winding, phase B on straight, evaluating as it goes."""
     from highway_sim.schedule import TrialSchedule
 
-    name, seed, args, queue = job
     curve = []
     phase_a = TrialSchedule.of([args.track_a], args.speeds)
     phase_b = TrialSchedule.of([args.track_b], args.speeds)
@@ -79,8 +81,6 @@ def run_one(job: tuple) -> dict:
                 cost_b=b, off_road_b=off_b,
             )
         )  # fmt: skip
-        if queue is not None:
-            queue.put((name, seed, curve[-1]))
 
     wall = time.perf_counter()
     if name in ("ibrl", "ibrl_ps"):
@@ -226,7 +226,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--eval-trials", type=int, default=2)
     p.add_argument("--fifo-buffer", type=int, default=None, help="default: --phase-a")
     p.add_argument("--trial-time", type=float, default=60.0)
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    runner.add_arguments(p)
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     p.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
@@ -255,8 +255,6 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def main(argv=None) -> int:
-    from multiprocessing import Manager, get_context
-
     args = f4.resolve_configs(parse_args(argv))  # parameter files read once, here
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -265,6 +263,7 @@ def main(argv=None) -> int:
         saved = argparse.Namespace(**{**data["args"], "out_dir": str(out)})
         return write_outputs(data["runs"], data["handcoded"], saved, out, math.nan,
                              complete=bool(data.get("complete")))  # fmt: skip
+    opts = runner.options(args)
     args.command = " ".join(sys.argv[1:] if argv is None else argv)
     hc_agent = f4._handcoded()
     hc = dict(
@@ -275,62 +274,27 @@ def main(argv=None) -> int:
         )[0],
     )  # fmt: skip
     t0 = time.perf_counter()
-    raw = out / "forgetting_simple.json"
-    results: list[dict] = []
-
-    progress: dict[tuple[str, int], list[dict]] = {}  # evaluations of the unfinished runs
-
-    def save_partial() -> None:
-        """Finished runs, plus the evaluations so far of the others (unfinished=True): a
-        stopped experiment keeps every measured point (--replot then tables them)."""
-        done = {(r["name"], r["seed"]) for r in results}
-        cut = [dict(name=n, seed=s, curve=c, cpu=c[-1]["cpu"], unfinished=True)
-               for (n, s), c in progress.items() if (n, s) not in done]  # fmt: skip
-        partial = dict(args=vars(args), handcoded=hc, runs=results + cut, complete=False)
-        raw.write_text(json.dumps(partial, indent=1, default=float), encoding="utf-8")
-
-    def finished(r: dict) -> None:
-        results.append(r)
-        save_partial()
-
-    ctx = get_context("spawn")
-    with Manager() as manager, ctx.Pool(max(1, args.workers)) as pool:
-        queue = manager.Queue()
-        seeds = dict(ibrl=args.seeds, ibrl_ps=args.seeds, sac=args.sac_seeds,
-                     sac_fifo=args.fifo_seeds)  # fmt: skip
-        first = args.first_seed
-        jobs = [(n, s, args, queue) for n in args.learners for s in range(first, first + seeds[n])]
-        print(
-            f"forgetting: {len(jobs)} runs, {args.phase_a} + {args.phase_b} steps each, "
-            f"{args.workers} workers; hand-coded cost {args.track_a} {hc['a']:.4f}, "
-            f"{args.track_b} {hc['b']:.4f}",
-            flush=True,
-        )
-        pending = [pool.apply_async(run_one, (job,), callback=finished) for job in jobs]
-        while not all(p.ready() for p in pending) or not queue.empty():
-            try:
-                name, seed, c = queue.get(timeout=0.5)
-            except Exception:  # queue.Empty through the manager proxy
-                continue
-            progress.setdefault((name, seed), []).append(c)
-            save_partial()
-            print(
-                f"  {name:8s} seed {seed} phase {c['phase']} steps {c['steps']:7d} "
-                f"{args.track_a} {c['cost_a'] / hc['a']:8.2f}x  "
-                f"{args.track_b} {c['cost_b'] / hc['b']:8.2f}x  "
-                f"{time.perf_counter() - t0:6.0f} s",
-                flush=True,
-            )
-        for p in pending:
-            p.get()  # re-raise a failed run
-    return write_outputs(results, hc, args, out, time.perf_counter() - t0, complete=True)
+    seeds = dict(ibrl=args.seeds, ibrl_ps=args.seeds, sac=args.sac_seeds,
+                 sac_fifo=args.fifo_seeds)  # fmt: skip
+    first = args.first_seed
+    runs = [runner.Run(f"{n}-seed{s}", run_one, (n, s, args))
+            for n in args.learners for s in range(first, first + seeds[n])]  # fmt: skip
+    print(f"forgetting: {args.phase_a} + {args.phase_b} steps per run; hand-coded cost "
+          f"{args.track_a} {hc['a']:.4f}, {args.track_b} {hc['b']:.4f}", flush=True)  # fmt: skip
+    with runner.session(opts):
+        sweep = runner.run_sweep("forgetting", runs, out / "forgetting_simple_runs", opts)
+    return write_outputs(sweep.values, hc, args, out, time.perf_counter() - t0, complete=True,
+                         where=runner.where(opts), sweep=sweep)  # fmt: skip
 
 
-def write_outputs(results, hc, args, out: Path, wall: float, complete: bool) -> int:
-    """Table, plot and raw data of the finished runs."""
+def write_outputs(results, hc, args, out: Path, wall: float, complete: bool, where: str = "",
+                  sweep: runner.SweepResult | None = None) -> int:  # fmt: skip
+    """Table, plot and raw data of the finished runs (complete=False: an older, stopped
+    experiment's JSON, replotted)."""
     args.learners = [n for n in args.learners if any(r["name"] == n for r in results)]
     table, summary = analyse(results, hc, args)
-    header = f4.run_header("forgetting.py", args.command, wall, args.workers)
+    where = where or f"{getattr(args, 'workers', '?')} workers"
+    header = f4.run_header("forgetting.py", args.command, wall, where, sweep=sweep)
     if not complete:
         done = ", ".join(f"{r['name']} seed {r['seed']}" for r in results)
         header += f"**Incomplete**: only the runs that finished before it was stopped ({done}).\n\n"

@@ -5,7 +5,8 @@
 Each (seed, budget) run trains from scratch on one track and speed with the controller settings
 of config/ibrl_lane.yaml (+ `-p` overrides) and config/planner.yaml (+ `-P`), then evaluates the
 greedy policy on --eval-trials trials whose seeds (1000 + seed, ...) no training trial uses.
-Runs go to a pool of --workers processes; each run's result is written to --out as it finishes.
+Runs are Ray tasks (runner.py: --workers, --address); each run's result is written to
+<out>_runs/ as it finishes (the same command resumes, --fresh starts over), --out at the end.
 
     .venv/bin/python bench/experiments/lane_planning.py --seeds 1 2 3 --trials 60 \
         --backups 0 50 500 --out docs/img/lane_planning.json
@@ -16,28 +17,37 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
+import runner
 from figure4 import ROOT, parse_overrides  # (one thread per process, sys.path for the packages)
+
+
+def resolve_configs(args: argparse.Namespace) -> argparse.Namespace:
+    """The parameter files read once, before any run is submitted, into plain dicts on `args`
+    (figure4.resolve_configs' reason: a file edited mid-sweep cannot reach a run)."""
+    from ibrl_controller.controller import controller_config_from_params, load_controller_params
+    from ibrl_controller.planning import PlannerConfig
+
+    args.controller_params = load_controller_params(args.config, parse_overrides(args.param))
+    controller_config_from_params(dict(args.controller_params))  # bad parameters fail here
+    overrides = parse_overrides(args.planner_param)
+    args.planner_params = PlannerConfig.yaml_params(args.planner_config, overrides)
+    PlannerConfig.from_dict(dict(args.planner_params))
+    return args
 
 
 def build(seed: int, backups: int, args):
     """(agent that trains, controller core evaluated greedily, planner or None)."""
-    from ibrl_controller.controller import (
-        ControllerCore,
-        controller_config_from_params,
-        load_controller_params,  # fmt: skip
-    )
+    from ibrl_controller.controller import ControllerCore, controller_config_from_params
     from ibrl_controller.planning import PlannerConfig, PlanningController
 
-    params = load_controller_params(args.config, parse_overrides(args.param))
-    core = ControllerCore(controller_config_from_params({**params, "seed": seed, "mode": "learn"}))
+    params = {**args.controller_params, "seed": seed, "mode": "learn"}
+    core = ControllerCore(controller_config_from_params(params))
     if backups == 0:
         return core, core, None
-    pp = PlannerConfig.yaml_params(args.planner_config, parse_overrides(args.planner_param))
-    pc = PlannerConfig.from_dict({**pp, "seed": seed, "budget_updates": backups})
+    pc = PlannerConfig.from_dict({**args.planner_params, "seed": seed, "budget_updates": backups})
     ctl = PlanningController.build(core, pc)
     return ctl, core, ctl.planner
 
@@ -64,8 +74,7 @@ def drive(sim, agent, track: str, speed: float):
             return res.summary, steer
 
 
-def one_run(job) -> dict:
-    seed, backups, args = job
+def one_run(seed: int, backups: int, args) -> dict:
     from highway_sim.simulator import SimConfig, Simulator
     from ibrl_controller.evaluation import HandcodedAgent
     from ibrl_controller.learner.metric import Metric
@@ -140,7 +149,7 @@ def summarise(runs: list[dict], label: str = "") -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--trials", type=int, default=60)
@@ -153,30 +162,34 @@ def main() -> None:
     ap.add_argument("-p", "--param", action="append", default=[], help="controller NAME=VALUE")
     ap.add_argument("--planner-config", default=str(ROOT / "config" / "planner.yaml"))
     ap.add_argument("-P", "--planner-param", action="append", default=[], help="planner NAME=VALUE")
-    ap.add_argument("--workers", type=int, default=2)
+    runner.add_arguments(ap)
     ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "lane_planning.json"))
     ap.add_argument("--table", metavar="JSON", nargs="+",
                     help="only print the table of saved runs (one row group per file)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.table:
         tables = [summarise(json.loads(Path(f).read_text())["runs"], Path(f).stem).splitlines()
                   for f in args.table]  # fmt: skip
         print("\n".join(tables[0][:2] + [ln for t in tables for ln in t[2:]]))
-        return
-    jobs = [(s, b, args) for b in args.backups for s in args.seeds]
+        return 0
+    opts = runner.options(args)
+    resolve_configs(args)
     out = Path(args.out)
-    runs = []
-    with get_context("spawn").Pool(args.workers) as pool:
-        for r in pool.imap_unordered(one_run, jobs):
-            runs.append(r)
-            g = [e["reward"] for e in r["eval"]]
-            print(f"seed {r['seed']} backups {r['backups']}: greedy {np.mean(g):.4f}, "
-                  f"off-road training trials {sum(t['off_road'] for t in r['trials'])}, "
-                  f"CPU {r['train_cpu']:.0f} s", flush=True)
-            meta = {k: v for k, v in vars(args).items() if k != "table"}
-            out.write_text(json.dumps({"args": meta, "runs": runs}))  # saved as each run ends
-    print(summarise(runs))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    runs = [runner.Run(f"seed{s}-backups{b}", one_run, (s, b, args))
+            for b in args.backups for s in args.seeds]  # fmt: skip
+    with runner.session(opts):
+        sweep = runner.run_sweep("lane_planning", runs, out.with_name(f"{out.stem}_runs"), opts)
+    for r in sweep.values:
+        g = [e["reward"] for e in r["eval"]]
+        print(f"seed {r['seed']} backups {r['backups']}: greedy {np.mean(g):.4f}, "
+              f"off-road training trials {sum(t['off_road'] for t in r['trials'])}, "
+              f"CPU {r['train_cpu']:.0f} s", flush=True)
+    meta = {k: v for k, v in vars(args).items() if k != "table"}
+    out.write_text(json.dumps({"args": meta, "runs": sweep.values}))
+    print(summarise(sweep.values))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(runner.guarded(main))

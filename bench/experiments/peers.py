@@ -28,7 +28,9 @@ action noise (SB3's TD3 default has none).
     .venv/bin/python bench/experiments/peers.py --part learners --schedule --steps 36000
     .venv/bin/python bench/experiments/peers.py --smoke               # < 20 s
 
-Outputs (--out-dir, default docs/img): peers_classic.{png,md,json}, peers_learners.{png,md,json}.
+Outputs (--out-dir, default docs/img): peers_classic.{png,md,json}, peers_learners.{png,md,json},
+and one result file per run as it finishes in peers_classic_runs/ and peers_learners_runs/ (the
+same command resumes; --fresh starts over). Runs are Ray tasks (runner.py: --workers, --address).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import figure4 as f4  # noqa: E402  (puts src/ on sys.path; the helpers reused below)
 import numpy as np  # noqa: E402
+import runner  # noqa: E402
 
 THRESHOLD = 1.5
 CLASSIC_TRACKS = ("figure_eight", "oval", "winding", "winding_highway")
@@ -111,7 +114,7 @@ def make_controller(name: str, gains: dict | None, dynamics: str):
     return cls(gains_cls(**gains) if gains else gains_cls())
 
 
-def tune_job(job: tuple) -> dict:
+def tune_job(name: str, dynamics: str, rounds: int, tune_set: dict) -> dict:
     """Hill-climb one classic controller's gains on one dynamics model's tuning set."""
     from dataclasses import asdict
 
@@ -119,7 +122,6 @@ def tune_job(job: tuple) -> dict:
     from highway_sim.simulator import SimConfig, Simulator
     from highway_sim.tune import CRASH_PENALTY, Evaluation, hill_climb
 
-    name, dynamics, rounds, tune_set = job
     _, gains_cls, names = CONTROLLERS[name]
     sims = {
         t: Simulator(SimConfig(track=t, dynamics=dynamics, max_trial_time=tune_set["trial_time"]))
@@ -152,11 +154,11 @@ def tune_job(job: tuple) -> dict:
     )
 
 
-def eval_job(job: tuple) -> dict:
+def eval_job(name: str, dynamics: str, gains: dict | None, tracks: list, speeds: list,
+             seeds: list, trial_time: float) -> dict:  # fmt: skip
     """One controller (tuned gains) on every evaluation track x speed x seed."""
     from highway_sim.simulator import SimConfig, Simulator
 
-    name, dynamics, gains, tracks, speeds, seeds, trial_time = job
     ctrl = make_controller(name, gains, dynamics)
     cells = {}
     for t in tracks:
@@ -166,7 +168,7 @@ def eval_job(job: tuple) -> dict:
     return dict(name=name, dynamics=dynamics, gains=gains, cells=cells)
 
 
-def run_classic(args, pool) -> None:
+def run_classic(args, opts: runner.SweepOptions) -> None:
     from highway_sim.classic import CONTROLLERS
 
     dyns = args.dynamics
@@ -177,32 +179,30 @@ def run_classic(args, pool) -> None:
             tune_sets[d] = dict(tracks=("oval",), speeds=(25.0,), trial_time=20.0)
     tuned = json.loads(Path(args.reuse_tuning).read_text()) if args.reuse_tuning else []
     have = {(r["name"], r["dynamics"]) for r in tuned}
-    jobs = [
-        (n, d, args.tune_rounds, tune_sets[d])
+    runs = [
+        runner.Run(f"tune-{n}-{d}", tune_job, (n, d, args.tune_rounds, tune_sets[d]))
         for d in dyns
         for n in CONTROLLERS
         if (n, d) not in have
     ]
-    print(f"classic: tuning {len(jobs)} controller/dynamics pairs ({len(have)} reused)", flush=True)
-    for r in pool.imap_unordered(tune_job, jobs):
-        tuned.append(r)
-        print(
-            f"  tuned {r['name']:12s} {r['dynamics']:7s} {r['gains']} objective "
-            f"{r['objective']:.4f} off-road {r['failures']}/{r['trials']} "
-            f"({r['cpu']:.0f} s CPU)  {time.perf_counter() - t0:5.0f} s",
-            flush=True,
-        )
+    out = Path(args.out_dir)
+    print(f"classic: tuning {len(runs)} controller/dynamics pairs ({len(have)} reused)", flush=True)
+    folder = out / "peers_classic_runs"
+    tuned += runner.run_sweep("peers classic tuning", runs, folder, opts).values
+    for r in tuned:
+        print(f"  tuned {r['name']:12s} {r['dynamics']:7s} {r['gains']} objective "
+              f"{r['objective']:.4f} off-road {r['failures']}/{r['trials']}")  # fmt: skip
     gains = {(r["name"], r["dynamics"]): r["gains"] for r in tuned}
-    ejobs = [
-        (n, d, gains.get((n, d)), args.tracks, args.speeds, args.classic_seeds, args.trial_time)
+    eruns = [
+        runner.Run(f"eval-{n}-{d}", eval_job, (n, d, gains.get((n, d)), args.tracks,
+                                               args.speeds, args.classic_seeds, args.trial_time))
         for d in dyns
         for n in ("handcoded", *CONTROLLERS)
-    ]
-    evals = list(pool.imap_unordered(eval_job, ejobs))
+    ]  # fmt: skip
+    evals = runner.run_sweep("peers classic evaluation", eruns, folder, opts).values
     print(f"classic: evaluated, {time.perf_counter() - t0:.0f} s", flush=True)
     table = classic_table(evals, tuned, args)
-    header = _header(args, time.perf_counter() - t0)
-    out = Path(args.out_dir)
+    header = _header(args, time.perf_counter() - t0, opts)
     f4.write_report(out / "peers_classic", header, table,
                     dict(args=vars(args), tuned=tuned, evals=evals))  # fmt: skip
     plot_classic(evals, args, out / "peers_classic.png")
@@ -451,12 +451,11 @@ def greedy_cost(args, agent, cells) -> tuple[float, int]:
     return cost, sum(t["off_road"] for ts in trials.values() for t in ts)
 
 
-def learner_job(job: tuple) -> dict:
+def learner_job(name: str, seed: int, args) -> dict:
     """Train one learner with one seed on args.cells (trial i on schedule cell i mod n);
     greedy evaluation on every cell every eval_every steps."""
     from highway_sim.schedule import TrialSchedule
 
-    name, seed, args, queue = job
     cells = args.cells
     schedule = TrialSchedule.of(list(dict.fromkeys(t for t, _ in cells)),
                                 list(dict.fromkeys(v for _, v in cells)))  # fmt: skip
@@ -465,8 +464,6 @@ def learner_job(job: tuple) -> dict:
     def evaluate(run, agent):
         cost, off = greedy_cost(args, agent, cells)
         curve.append(dict(steps=run.steps, cpu=run.cpu, wall=run.wall, cost=cost, off_road=off))
-        if queue is not None:
-            queue.put((name, seed, run.steps, cost))
 
     wall = time.perf_counter()
     if name == "ibrl":
@@ -492,31 +489,21 @@ def learner_job(job: tuple) -> dict:
     )
 
 
-def run_learners(args, pool, manager) -> None:
+def run_learners(args, opts: runner.SweepOptions) -> None:
     t0 = time.perf_counter()
-    queue = manager.Queue()
-    jobs = [(n, s, args, queue) for n in args.learners for s in range(args.seeds)]
+    runs = [runner.Run(f"{n}-seed{s}", learner_job, (n, s, args))
+            for n in args.learners for s in range(args.seeds)]  # fmt: skip
     hc_cost, _ = greedy_cost(args, f4._handcoded(), args.cells)
     print(
-        f"learners: {len(jobs)} runs of {args.steps} steps on {task_name(args)} "
+        f"learners: {len(runs)} runs of {args.steps} steps on {task_name(args)} "
         f"(hand-coded greedy cost {hc_cost:.4f})",
         flush=True,
     )
-    pending = pool.map_async(learner_job, jobs)
-    while not pending.ready() or not queue.empty():
-        try:
-            name, seed, steps, cost = queue.get(timeout=0.5)
-        except Exception:  # queue.Empty through the manager proxy
-            continue
-        print(
-            f"  {name:5s} seed {seed} steps {steps:7d} greedy cost {cost:9.4f} "
-            f"({cost / hc_cost:7.2f}x)  {time.perf_counter() - t0:6.0f} s",
-            flush=True,
-        )
-    results = pending.get()
-    table, summary = learners_table(results, hc_cost, args)
     out = Path(args.out_dir)
-    header = _header(args, time.perf_counter() - t0)
+    sweep = runner.run_sweep("peers learners", runs, out / "peers_learners_runs", opts)
+    results = sweep.values
+    table, summary = learners_table(results, hc_cost, args)
+    header = _header(args, time.perf_counter() - t0, opts, sweep)
     f4.write_report(out / "peers_learners", header, table,
                     dict(args=vars(args), handcoded_cost=hc_cost, summary=summary,
                          runs=results))  # fmt: skip
@@ -618,14 +605,15 @@ def plot_learners(results: list[dict], hc_cost: float, args, path: Path) -> None
 
 
 # ---- main ----------------------------------------------------------------------------------
-def _header(args, wall: float) -> str:
-    return f4.run_header("peers.py", " ".join(sys.argv[1:]), wall, args.workers)
+def _header(args, wall: float, opts: runner.SweepOptions, sweep=None) -> str:
+    return f4.run_header("peers.py", " ".join(sys.argv[1:]), wall, runner.where(opts),
+                         sweep=sweep)  # fmt: skip
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--part", choices=("classic", "learners", "all"), default="all")
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    runner.add_arguments(p)
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--smoke", action="store_true", help="tiny version (< 20 s), for CI")
     g = p.add_argument_group("classic")
@@ -677,19 +665,17 @@ def learner_args(args: argparse.Namespace) -> argparse.Namespace:
 
 
 def main(argv=None) -> int:
-    from multiprocessing import Manager, get_context
-
     args = f4.resolve_configs(parse_args(argv))  # parameter files read once, here
+    opts = runner.options(args)
     Path(args.out_dir).mkdir(parents=True, exist_ok=True)
-    ctx = get_context("spawn")  # no forked torch / BLAS thread state
-    with Manager() as manager, ctx.Pool(max(1, args.workers)) as pool:
+    with runner.session(opts):
         if args.part in ("classic", "all"):
-            run_classic(args, pool)
+            run_classic(args, opts)
         if args.part in ("learners", "all"):
-            run_learners(learner_args(args), pool, manager)
+            run_learners(learner_args(args), opts)
     print(f"wrote {args.out_dir}/peers_*.png, .md, .json")
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(runner.guarded(main))

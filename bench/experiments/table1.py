@@ -8,8 +8,8 @@ speed (calibration failure mode 5, "one learner per speed"), and on the complex 
 steering correction a state needs grows with V^2 (understeer, actuator lag). The hand-coded
 controller (its complex-car gains) drives the very same training trials (same simulator seed).
 After training the greedy policy and the hand-coded controller drive the same fixed-seed
-evaluation trials. Shared machinery (learner factories, trial loop, evaluation, parallel pool)
-comes from figure4.py.
+evaluation trials. Shared machinery (learner factories, trial loop, evaluation) comes from
+figure4.py; the runs are Ray tasks (runner.py: --workers, --address, --fresh).
 
 Controller settings: config/ibrl_controller.yaml plus COMPLEX_PARAMS (below; `-p` overrides
 come after them and win): the look-ahead feature at the complex car's look-ahead distance
@@ -20,6 +20,7 @@ Outputs (in --out-dir, default docs/img):
   table1_complex.md    the table, per cell and learner
   table1_complex.png   cost per training trial per cell: mean over seeds, 95 % t-band, unsmoothed
   table1_complex.json  every trial of every run
+  table1_complex_runs/ one result file per run as it finishes (the same command resumes)
 
     .venv/bin/python bench/experiments/table1.py                  # 3 seeds x 40 trials x 4 cells
     .venv/bin/python bench/experiments/table1.py --smoke          # < 1 min
@@ -38,6 +39,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import figure4 as f4  # (sets up sys.path for the packages too)
 import numpy as np
+import runner
 
 CELLS = ("oval@15", "oval@25", "winding_highway@35", "winding_highway@45")
 COMPLEX_PARAMS = ("features=[lookahead_offset_long_sqrt]", "steering_range=0.02")
@@ -74,10 +76,9 @@ def _cell_args(args, track: str, speed: float):
     return cargs
 
 
-def run_cell(job: tuple) -> dict:
+def run_cell(name: str, track: str, speed: float, seed: int, args) -> dict:
     """Train learner `name` on one cell with `seed` (or drive the hand-coded controller on the
     same trials), then the greedy evaluation trials."""
-    name, track, speed, seed, args, queue = job
     cargs, cell = _cell_args(args, track, speed), [(track, speed)]
     t0 = time.perf_counter()
     out = dict(name=name, cell=key(track, speed), seed=seed)
@@ -87,9 +88,7 @@ def run_cell(job: tuple) -> dict:
         out["final"] = f4.evaluate_trials(cargs, agent, cell)[key(track, speed)]
         return dict(out, wall=time.perf_counter() - t0)
     learner = f4.LEARNERS[name](seed, cargs)
-    report = lambda *m: queue.put(m)  # noqa: E731
-    label = f"{name} {key(track, speed)}"
-    out["trials"] = f4._trial_rows(cargs, learner.agent, seed, args.trials, report, label)
+    out["trials"] = f4._trial_rows(cargs, learner.agent, seed, args.trials)
     wall = time.perf_counter() - t0
     learner.core.cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
     out["final"] = f4.evaluate_trials(cargs, learner.core, cell)[key(track, speed)]
@@ -252,7 +251,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--planner-config", default=str(f4.ROOT / "config" / "planner.yaml"))
     p.add_argument("-P", "--planner-param", action="append", default=[], metavar="NAME=VALUE",
                    help="planner override (PlannerConfig field)")  # fmt: skip
-    p.add_argument("--workers", type=int, default=2)
+    runner.add_arguments(p)
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--stem", default="table1_complex", help="output file name (no suffix)")
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
@@ -273,20 +272,21 @@ def main(argv=None) -> int:
     args = f4.resolve_configs(parse_args(argv))  # parameter files read once, here
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    opts = runner.options(args)
     t0 = time.perf_counter()
     cells = [parse_cell(c) for c in args.cells]
     # planning runs first (the longest), then model-free, then the cheap hand-coded runs
-    order = sorted(args.learners, key=lambda n: n == "model_free")
-    jobs = [(n, t, v, s, args) for n in order for (t, v) in cells for s in range(args.seeds)]
-    jobs += [("handcoded", t, v, s, args) for (t, v) in cells for s in range(args.seeds)]
-    total = len(args.learners) * len(cells) * args.seeds * args.trials
-    print(f"table1: {len(jobs)} runs on {args.workers} workers, {total} learning trials",
-          flush=True)  # fmt: skip
-    results = f4.run_parallel(run_cell, jobs, args.workers, total, args.trials)
+    order = [*sorted(args.learners, key=lambda n: n == "model_free"), "handcoded"]
+    runs = [runner.Run(f"{n}-{key(t, v)}-seed{s}", run_cell, (n, t, v, s, args))
+            for n in order for (t, v) in cells for s in range(args.seeds)]  # fmt: skip
+    with runner.session(opts):
+        sweep = runner.run_sweep("table1", runs, out / f"{args.stem}_runs", opts)
+    results = sweep.values
     table, summary = analyse(results, args)
     command = " ".join(sys.argv[1:] if argv is None else argv)
     overrides = f"Controller overrides: {' '.join(f'-p {p}' for p in args.param)}.  \n"
-    header = f4.run_header("table1.py", command, time.perf_counter() - t0, args.workers, overrides)
+    header = f4.run_header("table1.py", command, time.perf_counter() - t0, runner.where(opts),
+                           overrides, sweep)  # fmt: skip
     f4.write_report(out / args.stem, header, table,
                     dict(args=vars(args), summary=summary, runs=results))  # fmt: skip
     plot(results, args, out / f"{args.stem}.png")
@@ -296,4 +296,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(runner.guarded(main))

@@ -16,6 +16,8 @@ Outputs (in --out-dir, default docs/img):
   tracking_learning.md    table: greedy reward per scenario, failures (collision / lost lead),
                           RMS gap error, for every controller
   tracking_learning.json  every trial of every run (the raw data behind both)
+  tracking_learning_runs/ one result file per run as it finishes (the same command resumes;
+                          --fresh starts over); runs are Ray tasks (runner.py, --address)
 
     nice -n 15 .venv/bin/python bench/experiments/tracking.py   # 3 seeds x 90 trials, ~40 min
     .venv/bin/python bench/experiments/tracking.py --smoke                # < 1 min
@@ -28,7 +30,6 @@ import json
 import os
 import sys
 import time
-from multiprocessing import get_context
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -37,6 +38,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import figure4 as f4  # noqa: E402  (puts src/ on sys.path; parse_overrides)
 import numpy as np  # noqa: E402
+import runner  # noqa: E402
 
 ROOT = f4.ROOT
 
@@ -127,9 +129,8 @@ def baseline(kind: str, sim):
     return IDMController(sim=sim)
 
 
-def run_job(job: tuple) -> dict:
+def run_job(kind: str, seed: int, args) -> dict:
     """One (controller, seed): training trials, then the greedy evaluation."""
-    kind, seed, args = job
     t0 = time.process_time()
     sims = make_sims(args, seed)
     if kind in ("pd", "idm"):
@@ -150,8 +151,6 @@ def run_job(job: tuple) -> dict:
         agent = baseline(kind, sim) if kind in ("pd", "idm") else agents[name]
         evals[name] = [run_trial(sim, agent) for _ in range(args.eval_trials)]
     instances = int(core.learner.q.count) if kind not in ("pd", "idm") else 0
-    print(f"  {kind:22s} seed {seed}: {args.trials} trials, {time.process_time() - t0:.0f} s CPU",
-          flush=True)  # fmt: skip
     return dict(kind=kind, seed=seed, trials=rows, eval=evals, instances=instances,
                 cpu=time.process_time() - t0)  # fmt: skip
 
@@ -240,7 +239,7 @@ def main(argv=None) -> int:
                     choices=["model_free", "prioritized_sweeping", "dyna"])  # fmt: skip
     ap.add_argument("--eval-trials", type=int, default=2, help="greedy trials per scenario")
     ap.add_argument("--trial-time", type=float, default=0.0, help="[s] 0: the scenario's own")
-    ap.add_argument("--workers", type=int, default=4)
+    runner.add_arguments(ap)
     ap.add_argument("--planner-updates", type=int, default=5,
                     help="value-propagation updates per control step (config/planner.yaml: 5)")
     ap.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
@@ -254,22 +253,25 @@ def main(argv=None) -> int:
     if args.smoke:
         args.seeds, args.trials, args.eval_trials, args.trial_time = 1, 6, 1, 8.0
     resolve_configs(args)
+    opts = runner.options(args)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # the slowest first (prioritized sweeping: ~10x the model-free CPU per step)
     kinds = [*sorted(args.learners, key=lambda k: k == "model_free"), "pd", "idm"]
-    jobs = [(k, s, args) for k in kinds for s in range(args.seeds)]
+    runs = [runner.Run(f"{k}-seed{s}", run_job, (k, s, args))
+            for k in kinds for s in range(args.seeds)]  # fmt: skip
     t0 = time.perf_counter()
-    print(f"tracking: {len(jobs)} jobs, {args.workers} workers", flush=True)
-    with get_context("fork").Pool(args.workers) as pool:
-        results = pool.map(run_job, jobs, chunksize=1)
+    with runner.session(opts):
+        sweep = runner.run_sweep("tracking", runs, out / "tracking_learning_runs", opts)
+    results = sweep.values
     wall = time.perf_counter() - t0
     plot(results, args, out / "tracking_learning.png")
     md = table(results, args)
     cpu = sum(r["cpu"] for r in results)
     cmd = "bench/experiments/tracking.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    saved = f", {sweep.reused} runs saved earlier" if sweep.reused else ""
     header = (f"{cmd}\n{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, "
-              f"{os.cpu_count()} CPUs, {wall:.0f} s wall, {cpu:.0f} s CPU\n\n")  # fmt: skip
+              f"{runner.where(opts)}{saved}, {wall:.0f} s wall, {cpu:.0f} s CPU\n\n")  # fmt: skip
     (out / "tracking_learning.md").write_text(header + md)
     raw = dict(command=cmd, wall=wall, cpu=cpu, scenarios=args.scenarios, results=[
         {k: v for k, v in r.items()} for r in results])  # fmt: skip
@@ -279,4 +281,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(runner.guarded(main))
