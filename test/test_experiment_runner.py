@@ -1,0 +1,151 @@
+"""bench/experiments/runner.py on a real local Ray instance: a sweep killed part-way resumes to
+the results of an uninterrupted one; damaged, stale and failed runs are reported and run again
+while the others are kept; an unreachable --address fails within seconds in one line."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+EXP = ROOT / "bench" / "experiments"
+sys.path.insert(0, str(EXP))
+import runner  # noqa: E402
+
+# 2 learners x 2 seeds (+ the hand-coded runs on the same trials): 6 runs of about a second
+TINY = ["--learners", "model_free", "prioritized_sweeping", "--seeds", "2", "--trials", "3",
+        "--trial-time", "10", "--tracks", "oval", "--speeds", "25", "--eval-trials", "1",
+        "--workers", "1"]  # fmt: skip
+TIMING = {"wall", "cpu"}  # measured, so different in every run
+
+
+def _figure4(out: Path, *extra: str) -> list[str]:
+    return [sys.executable, str(EXP / "figure4.py"), *TINY, "--out-dir", str(out), *extra]
+
+
+def _untimed(value):
+    """A run's result without its measured times."""
+    if isinstance(value, dict):
+        return {k: _untimed(v) for k, v in value.items() if k not in TIMING}
+    if isinstance(value, list):
+        return [_untimed(v) for v in value]
+    return value
+
+
+def _runs(out: Path) -> list[dict]:
+    return _untimed(json.loads((out / "figure4_simple.json").read_text())["runs"])
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL the script and everything it started (the embedded Ray's processes)."""
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            return
+        time.sleep(0.2)
+    raise AssertionError("processes of the killed sweep are still running")
+
+
+@pytest.mark.slow  # three sweeps of 6 short runs, each starting Ray: ~30 s
+def test_sweep_killed_part_way_resumes_to_the_uninterrupted_results(tmp_path):
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    proc = subprocess.run(_figure4(whole), capture_output=True, text=True, timeout=180, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+
+    folder = cut / "figure4_simple_runs"
+    killed = subprocess.Popen(_figure4(cut), cwd=ROOT, start_new_session=True,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 120
+        while not list(folder.glob("*.json")) and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        _kill_group(killed)
+    saved = sorted(p.name for p in folder.glob("*.json"))
+    assert 1 <= len(saved) < 6, saved  # killed after the first result, before the last
+    (folder / ".model_free-seed1.99.tmp").write_text('{"format": "ibrl-run')  # a cut-off write
+
+    proc = subprocess.run(_figure4(cut), capture_output=True, text=True, timeout=180, cwd=ROOT)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert f"6 runs, {len(saved)} saved" in proc.stdout
+    assert proc.stdout.count(" done, ") == 6 - len(saved)  # only the unfinished ones ran
+    assert not list(folder.glob(".*.tmp"))
+    assert _runs(cut) == _runs(whole)
+
+
+def test_corrupt_stale_and_failed_runs_are_reported_and_run_again(tmp_path, capsys):
+    """math.sqrt as the run: a worker imports it by name; sqrt(-1) raises in the worker."""
+    opts = runner.SweepOptions(workers=1)
+    first = [runner.Run("a", math.sqrt, (4.0,)), runner.Run("b", math.sqrt, (9.0,))]
+    with runner.session(opts):
+        assert runner.run_sweep("t", first, tmp_path, opts).values == [2.0, 3.0]
+        (tmp_path / "b.json").write_text('{"format": "ibrl-run-result", "vers')  # damaged
+        second = [runner.Run("a", math.sqrt, (16.0,)),  # other inputs: its file is stale
+                  runner.Run("b", math.sqrt, (9.0,)),
+                  runner.Run("c", math.sqrt, (-1.0,))]  # fmt: skip
+        with pytest.raises(runner.SweepFailed, match="1 of 3 runs failed"):
+            runner.run_sweep("t", second, tmp_path, opts)
+    out = capsys.readouterr().out
+    assert "b.json is corrupt" in out and "a.json is stale" in out and "c FAILED" in out
+    assert "math domain error" in (tmp_path / "c.failed.txt").read_text()
+    assert (tmp_path / "b.json.corrupt").exists()  # kept for a look, never silently dropped
+    for key, value in (("a", 4.0), ("b", 3.0)):  # the others finished and were saved
+        saved, why = runner.load_result(tmp_path, key, second[0 if key == "a" else 1].fingerprint())
+        assert why == "" and saved.value == value
+    # everything saved: no Ray needed, the values come from the files
+    again = runner.run_sweep("t", second[:2], tmp_path, opts)
+    assert again.values == [4.0, 3.0] and again.reused == 2
+
+
+def test_unreachable_address_fails_within_seconds_in_one_line(tmp_path):
+    t0 = time.monotonic()
+    proc = subprocess.run(_figure4(tmp_path, "--address", "127.0.0.1:1"), capture_output=True,
+                          text=True, timeout=60, cwd=ROOT)  # fmt: skip
+    assert time.monotonic() - t0 < 15
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("figure4.py: error: --address 127.0.0.1:1")
+
+
+def test_a_port_that_is_not_a_ray_head_fails_by_the_deadline(monkeypatch):
+    """Something listens but is not Ray: ray.init alone would retry for minutes."""
+    monkeypatch.setattr(runner, "PROBE_TIMEOUT_S", 4.0)
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    stop = threading.Event()
+
+    def answer_garbage():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except TimeoutError:
+                continue
+            conn.sendall(b"not ray\r\n")
+            conn.close()
+
+    thread = threading.Thread(target=answer_garbage, daemon=True)
+    thread.start()
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(runner.SweepError, match=f"127.0.0.1:{port}"):
+            runner.check_address(f"127.0.0.1:{port}")
+    finally:
+        stop.set()
+        thread.join()
+        server.close()
+    assert time.monotonic() - t0 < 8
