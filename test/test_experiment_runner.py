@@ -1,6 +1,7 @@
 """bench/experiments/runner.py on a real local Ray instance: a sweep killed part-way resumes to
-the results of an uninterrupted one; damaged, stale and failed runs are reported and run again
-while the others are kept; an unreachable --address fails within seconds in one line."""
+the results of an uninterrupted one, a run killed mid-way continuing from its checkpoint bit for
+bit; damaged, stale and failed runs are reported and run again while the others are kept; an
+unreachable --address fails within seconds in one line."""
 
 from __future__ import annotations
 
@@ -22,10 +23,11 @@ EXP = ROOT / "bench" / "experiments"
 sys.path.insert(0, str(EXP))
 import runner  # noqa: E402
 
-# 2 learners x 2 seeds (+ the hand-coded runs on the same trials): 6 runs of about a second
+# 2 learners x 2 seeds (+ the hand-coded runs on the same trials): 6 runs of about a second,
+# each saving its state after every trial
 TINY = ["--learners", "model_free", "prioritized_sweeping", "--seeds", "2", "--trials", "3",
         "--trial-time", "10", "--tracks", "oval", "--speeds", "25", "--eval-trials", "1",
-        "--workers", "1"]  # fmt: skip
+        "--workers", "1", "--checkpoint-every", "1"]  # fmt: skip
 TIMING = {"wall", "cpu"}  # measured, so different in every run
 
 
@@ -62,6 +64,9 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 @pytest.mark.slow  # three sweeps of 6 short runs, each starting Ray: ~30 s
 def test_sweep_killed_part_way_resumes_to_the_uninterrupted_results(tmp_path):
+    """Killed once the first run is saved and another has a checkpoint: the saved run is
+    kept, the checkpointed one continues, and every result (planner counters, instances,
+    greedy evaluation) equals the uninterrupted sweep's exactly."""
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     proc = subprocess.run(_figure4(whole), capture_output=True, text=True, timeout=180, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -71,19 +76,23 @@ def test_sweep_killed_part_way_resumes_to_the_uninterrupted_results(tmp_path):
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
         deadline = time.monotonic() + 120
-        while not list(folder.glob("*.json")) and time.monotonic() < deadline:
-            time.sleep(0.05)
+        while time.monotonic() < deadline:
+            if list(folder.glob("*.json")) and list(folder.glob("*.ckpt")):
+                break
+            time.sleep(0.02)
     finally:
         _kill_group(killed)
     saved = sorted(p.name for p in folder.glob("*.json"))
     assert 1 <= len(saved) < 6, saved  # killed after the first result, before the last
+    assert list(folder.glob("*.ckpt"))  # and in the middle of a run
     (folder / ".model_free-seed1.99.tmp").write_text('{"format": "ibrl-run')  # a cut-off write
 
     proc = subprocess.run(_figure4(cut), capture_output=True, text=True, timeout=180, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert f"6 runs, {len(saved)} saved" in proc.stdout
     assert proc.stdout.count(" done, ") == 6 - len(saved)  # only the unfinished ones ran
-    assert not list(folder.glob(".*.tmp"))
+    assert "continuing from" in proc.stdout  # the killed run from its checkpoint
+    assert not list(folder.glob(".*.tmp")) and not list(folder.glob("*.ckpt"))
     assert _runs(cut) == _runs(whole)
 
 

@@ -40,7 +40,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -162,18 +162,38 @@ def _sim(args, track: str, speed: float, seed: int):
     return Simulator(cfg, seed=seed)
 
 
-def _trial_rows(args, agent, seed: int, n: int) -> list[dict]:
+@dataclass
+class Training:
+    """A training run between two trials: everything its next trial depends on (learner,
+    planner, their random generators, the simulator's), so a checkpoint of it continues the
+    run bit for bit. `wall` adds up the training trials' wall time over every continuation."""
+
+    learner: Learner
+    sim: object
+    rows: list[dict] = field(default_factory=list)
+    wall: float = 0.0
+
+
+def train(args, seed: int, build: Callable[[], Learner], checkpoint=None) -> Training:
+    """args.trials training trials on the schedule (tracks fastest), the learner from `build`,
+    or from `checkpoint` (runner.Checkpoint) when it holds a saved state; the state is saved
+    there every checkpoint.every trials."""
     from highway_sim.schedule import TrialSchedule
     from ibrl_controller.training import run_trial
 
+    state = checkpoint.load() if checkpoint is not None else None
+    if state is None:
+        state = Training(build(), _sim(args, args.tracks[0], args.speeds[0], seed))
+    else:
+        print(f"continuing from {checkpoint.path} after trial {len(state.rows)}", flush=True)
     schedule = TrialSchedule.of(args.tracks, args.speeds)
-    sim = _sim(args, args.tracks[0], args.speeds[0], seed)
-    rows = []
-    for i in range(n):
+    while len(state.rows) < args.trials:
+        i = len(state.rows)
         track, speed = schedule.trial(i)
-        cpu = time.process_time()  # this worker process only: immune to the other jobs
-        s = run_trial(sim, agent, track, speed)
-        rows.append(
+        cpu, wall = time.process_time(), time.perf_counter()  # this worker process only
+        s = run_trial(state.sim, state.learner.agent, track, speed)
+        state.wall += time.perf_counter() - wall
+        state.rows.append(
             dict(
                 trial=i + 1,
                 track=track,
@@ -184,7 +204,9 @@ def _trial_rows(args, agent, seed: int, n: int) -> list[dict]:
                 cpu=time.process_time() - cpu,
             )
         )
-    return rows
+        if checkpoint is not None and checkpoint.due(i + 1) and i + 1 < args.trials:
+            checkpoint.save(state)
+    return state
 
 
 def evaluate_trials(args, agent, cells) -> dict[str, list[dict]]:
@@ -216,15 +238,14 @@ def _handcoded():
     return HandcodedAgent()
 
 
-def run_one(name: str, seed: int, args: argparse.Namespace) -> dict:
-    """Train learner `name` with `seed`; the hand-coded controller on the same trials."""
-    t0 = time.perf_counter()
+def run_one(name: str, seed: int, args: argparse.Namespace, checkpoint=None) -> dict:
+    """Train learner `name` with `seed` (continuing from `checkpoint`'s state when it has one);
+    the hand-coded controller on the same trials."""
     if name == "handcoded":
-        rows = _trial_rows(args, _handcoded(), seed, args.trials)
-        return dict(name=name, seed=seed, trials=rows, wall=time.perf_counter() - t0)
-    learner = LEARNERS[name](seed, args)
-    rows = _trial_rows(args, learner.agent, seed, args.trials)
-    wall = time.perf_counter() - t0
+        run = train(args, seed, lambda: Learner(_handcoded(), None), checkpoint)
+        return dict(name=name, seed=seed, trials=run.rows, wall=run.wall)
+    run = train(args, seed, lambda: LEARNERS[name](seed, args), checkpoint)
+    learner, rows, wall = run.learner, run.rows, run.wall
     cfg = learner.core.cfg
     cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
     final = evaluate_greedy(args, learner.core, _cells(args))
@@ -467,6 +488,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="planner override (PlannerConfig field), for the planning learners",
     )
     runner.add_arguments(p)
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="save each run's state every N training trials, to continue it after "
+                   "a kill (0: never)")  # fmt: skip
     p.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
     p.add_argument("--replot", metavar="JSON", help="only redraw the plot from a saved run")
@@ -517,7 +541,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     # the longest runs (planning) first, so the last ones to finish are short
     order = sorted(args.learners, key=lambda n: n == "model_free")
-    runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args))
+    runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args), args.checkpoint_every)
             for name in [*order, "handcoded"] for s in range(args.seeds)]  # fmt: skip
     with runner.session(opts):
         sweep = runner.run_sweep("figure4", runs, out / f"{args.stem}_runs", opts)

@@ -7,7 +7,10 @@ fails or is killed keeps every finished run, and the same command started again 
 runs only the others (`--fresh` starts over). A result file is only reused when it was made
 from the very same arguments (a fingerprint of them is stored in it); a damaged file is
 reported, kept as `<key>.json.corrupt`, and its run runs again. A run that raises is reported
-with its traceback (also in `<key>.failed.txt`); the others go on.
+with its traceback (also in `<key>.failed.txt`); the others go on. A run made with
+`checkpoint_every=N` gets a `Checkpoint` and saves its whole state every N trials
+(`<key>.<fingerprint>.ckpt`); started again after a kill it continues from there, bit for bit
+the run it would have been.
 
 The arguments of every run are serialised when the run is submitted (the scripts resolve their
 parameter files into plain dicts first), so a configuration file edited during a sweep cannot
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import glob
 import hashlib
 import importlib
 import json
@@ -50,7 +54,7 @@ FORMAT, FORMAT_VERSION = "ibrl-run-result", 1
 NOT_RUN_INPUTS = frozenset({
     "workers", "address", "fresh", "out_dir", "replot", "title", "table", "command", "smoke",
     "seeds", "first_seed", "sac_seeds", "fifo_seeds", "learners", "cells", "backups", "part",
-    "reuse_tuning", "strategies",
+    "reuse_tuning", "strategies", "checkpoint_every",
 })  # fmt: skip
 PROBE_TIMEOUT_S = 10.0  # ray.init retries an unreachable head for minutes; this is the deadline
 KEY = re.compile(r"^[A-Za-z0-9_.@=+-]+$")
@@ -68,11 +72,13 @@ class SweepFailed(Exception):
 # ---- what the scripts describe -------------------------------------------------------------
 @dataclass(frozen=True)
 class Run:
-    """One run of a sweep: `fn(*args)` in a Ray worker, its JSON-able result saved as `key`."""
+    """One run of a sweep: `fn(*args)` in a Ray worker, its JSON-able result saved as `key`;
+    with checkpoint_every > 0, `fn(*args, checkpoint=Checkpoint(...))`."""
 
     key: str
     fn: Callable[..., object]
     args: tuple
+    checkpoint_every: int = 0  # trials between checkpoints of the run's state (0: none)
 
     def fingerprint(self) -> str:
         """sha256 of the function's name and the run's inputs (sweep-only options left out)."""
@@ -129,6 +135,50 @@ def _inputs(value):
     return value
 
 
+@dataclass(frozen=True)
+class Checkpoint:
+    """Where a run saves its state (any picklable object, cloudpickle for the learners'
+    lambdas) every `every` trials, to continue from it after a kill. The file name holds the
+    run's fingerprint, so a run with other inputs never continues from it."""
+
+    path: str
+    every: int
+
+    def due(self, trials_done: int) -> bool:
+        return self.every > 0 and trials_done % self.every == 0
+
+    def load(self):
+        """The saved state, or None (no file; a damaged one is reported and ignored)."""
+        import cloudpickle
+
+        path = Path(self.path)
+        if not path.exists():
+            return None
+        try:
+            return cloudpickle.loads(path.read_bytes())
+        except Exception as exc:  # any unpickling failure: start the run over
+            print(f"checkpoint {path} unusable ({type(exc).__name__}: {exc}); starting over",
+                  file=sys.stderr)  # fmt: skip
+            return None
+
+    def save(self, state) -> None:
+        """Atomically (temporary file, fsync, rename): a kill mid-save keeps the previous one."""
+        import cloudpickle
+
+        path = Path(self.path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "wb") as f:
+            f.write(cloudpickle.dumps(state))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
+
+def checkpoint_path(folder: Path, key: str, fingerprint: str) -> Path:
+    return folder / f"{key}.{fingerprint[:16]}.ckpt"
+
+
 # ---- result files --------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Saved:
@@ -157,6 +207,7 @@ def write_result(folder: Path, key: str, fingerprint: str, saved: Saved, node: s
         os.fsync(f.fileno())
     os.replace(tmp, result_path(folder, key))
     (folder / f"{key}.failed.txt").unlink(missing_ok=True)
+    checkpoint_path(folder, key, fingerprint).unlink(missing_ok=True)  # the result replaces it
     data = json.loads(text)
     return Saved(data["value"], data["cpu"], data["wall"])
 
@@ -183,7 +234,7 @@ def load_result(folder: Path, key: str, fingerprint: str) -> tuple[Saved | None,
 
 def clear(folder: Path) -> None:
     """--fresh: every result, failure and leftover temporary file of this sweep's folder."""
-    for pattern in ("*.json", "*.failed.txt", "*.json.corrupt", ".*.tmp"):
+    for pattern in ("*.json", "*.failed.txt", "*.json.corrupt", "*.ckpt", ".*.tmp"):
         for path in folder.glob(pattern):
             path.unlink()
 
@@ -232,7 +283,8 @@ def connect(opts: SweepOptions) -> None:
     if opts.address:
         ray.init(address=opts.address, **common)
     else:
-        ray.init(num_cpus=opts.workers, include_dashboard=False, **common)
+        # "local": always an instance of our own, never a `ray start` cluster found on this host
+        ray.init(address="local", num_cpus=opts.workers, include_dashboard=False, **common)
 
 
 @contextlib.contextmanager
@@ -248,13 +300,13 @@ def session(opts: SweepOptions) -> Iterator[None]:
             ray.shutdown()
 
 
-def _execute(fn: Callable, args: tuple):
+def _execute(fn: Callable, args: tuple, checkpoint: Checkpoint | None):
     """The Ray task of one run: a first item when it starts (so the driver can count running
     runs), then the value with this process's CPU time and the wall time."""
     node = f"{socket.gethostname()}:{os.getpid()}"
     yield node
     cpu, wall = time.process_time(), time.perf_counter()
-    value = fn(*args)
+    value = fn(*args) if checkpoint is None else fn(*args, checkpoint=checkpoint)
     yield Saved(value, time.process_time() - cpu, time.perf_counter() - wall), node
 
 
@@ -346,12 +398,17 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
         clear(folder)
     for tmp in folder.glob(".*.tmp"):  # a write cut short by a kill
         tmp.unlink()
+    fingerprints = {r.key: r.fingerprint() for r in runs}
+    for run in runs:  # checkpoints made from other inputs can never be continued
+        keep = checkpoint_path(folder, run.key, fingerprints[run.key])
+        for old in folder.glob(f"{glob.escape(run.key)}.*.ckpt"):
+            if old != keep and re.fullmatch(r"[0-9a-f]{16}", old.name[len(run.key) + 1 : -5]):
+                old.unlink()
     console = Console(soft_wrap=True, highlight=False)
     if not console.is_terminal:  # a log file: whole lines (a terminal crops the live line)
         console.width = 1000
     values: dict[str, object] = {}
     cpu = 0.0
-    fingerprints = {r.key: r.fingerprint() for r in runs}
     todo = []
     for run in runs:
         saved, why = load_result(folder, run.key, fingerprints[run.key])
@@ -377,7 +434,8 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
     console.print(f"{name}: {len(runs)} runs, {len(values)} saved in {folder}, {len(todo)} to "
                   f"run on {slots} CPUs", markup=False)  # fmt: skip
     task = ray.remote(_execute).options(num_cpus=1, max_retries=2)
-    pending = {task.remote(importable(r.fn), r.args): r for r in todo}
+    pending = {task.remote(importable(r.fn), r.args, _checkpoint(r, folder, fingerprints[r.key])): r
+               for r in todo}  # fmt: skip
     failures: dict[str, str] = {}
     with Live(console=console, refresh_per_second=2, transient=False) as live:
         live.update(progress.line(name, slots))
@@ -406,6 +464,12 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
                           f"({', '.join(failures)}); tracebacks in {folder}/*.failed.txt; the "
                           "same command runs them again and keeps the others")  # fmt: skip
     return SweepResult([values[k] for k in keys], reused, cpu + sum(progress.cpu))
+
+
+def _checkpoint(run: Run, folder: Path, fingerprint: str) -> Checkpoint | None:
+    if run.checkpoint_every <= 0:
+        return None
+    return Checkpoint(str(checkpoint_path(folder, run.key, fingerprint)), run.checkpoint_every)
 
 
 def _receive(gen, run: Run, folder: Path, fingerprint: str, progress: Progress):

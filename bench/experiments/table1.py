@@ -76,20 +76,19 @@ def _cell_args(args, track: str, speed: float):
     return cargs
 
 
-def run_cell(name: str, track: str, speed: float, seed: int, args) -> dict:
+def run_cell(name: str, track: str, speed: float, seed: int, args, checkpoint=None) -> dict:
     """Train learner `name` on one cell with `seed` (or drive the hand-coded controller on the
-    same trials), then the greedy evaluation trials."""
+    same trials; either continuing from `checkpoint`'s state when it has one), then the greedy
+    evaluation trials."""
     cargs, cell = _cell_args(args, track, speed), [(track, speed)]
-    t0 = time.perf_counter()
     out = dict(name=name, cell=key(track, speed), seed=seed)
     if name == "handcoded":
-        agent = f4._handcoded()
-        out["trials"] = f4._trial_rows(cargs, agent, seed, args.trials)
-        out["final"] = f4.evaluate_trials(cargs, agent, cell)[key(track, speed)]
-        return dict(out, wall=time.perf_counter() - t0)
-    learner = f4.LEARNERS[name](seed, cargs)
-    out["trials"] = f4._trial_rows(cargs, learner.agent, seed, args.trials)
-    wall = time.perf_counter() - t0
+        run = f4.train(cargs, seed, lambda: f4.Learner(f4._handcoded(), None), checkpoint)
+        out["trials"] = run.rows
+        out["final"] = f4.evaluate_trials(cargs, run.learner.agent, cell)[key(track, speed)]
+        return dict(out, wall=run.wall)
+    run = f4.train(cargs, seed, lambda: f4.LEARNERS[name](seed, cargs), checkpoint)
+    learner, out["trials"], wall = run.learner, run.rows, run.wall
     learner.core.cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
     out["final"] = f4.evaluate_trials(cargs, learner.core, cell)[key(track, speed)]
     return dict(out, wall=wall, instances=learner.count(), planner=learner.stats())
@@ -252,6 +251,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("-P", "--planner-param", action="append", default=[], metavar="NAME=VALUE",
                    help="planner override (PlannerConfig field)")  # fmt: skip
     runner.add_arguments(p)
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="save each run's state every N training trials, to continue it after "
+                   "a kill (0: never)")  # fmt: skip
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--stem", default="table1_complex", help="output file name (no suffix)")
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
@@ -277,7 +279,8 @@ def main(argv=None) -> int:
     cells = [parse_cell(c) for c in args.cells]
     # planning runs first (the longest), then model-free, then the cheap hand-coded runs
     order = [*sorted(args.learners, key=lambda n: n == "model_free"), "handcoded"]
-    runs = [runner.Run(f"{n}-{key(t, v)}-seed{s}", run_cell, (n, t, v, s, args))
+    runs = [runner.Run(f"{n}-{key(t, v)}-seed{s}", run_cell, (n, t, v, s, args),
+                       args.checkpoint_every)
             for n in order for (t, v) in cells for s in range(args.seeds)]  # fmt: skip
     with runner.session(opts):
         sweep = runner.run_sweep("table1", runs, out / f"{args.stem}_runs", opts)
