@@ -158,3 +158,47 @@ def test_a_port_that_is_not_a_ray_head_fails_by_the_deadline(monkeypatch):
         thread.join()
         server.close()
     assert time.monotonic() - t0 < 8
+
+
+class _Killed(Exception):
+    pass
+
+
+class _KilledAfterSave(runner.Checkpoint):
+    """The process dies right after its first checkpoint is written."""
+
+    def save(self, state) -> None:
+        super().save(state)
+        raise _Killed
+
+
+@pytest.mark.parametrize("script", ["figure4", "lane_planning"])
+def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, script):
+    """In-process, without Ray: a run killed after its checkpoint of trial 2 and started again
+    from it returns exactly what the uninterrupted run returns (learning curve, planner
+    counters, instances, greedy evaluation, learned Sigma)."""
+    if script == "figure4":
+        import figure4 as f4
+
+        args = f4.resolve_configs(f4.parse_args(
+            ["--trials", "4", "--trial-time", "10", "--tracks", "oval", "winding", "--speeds",
+             "25", "--eval-trials", "1"]))  # fmt: skip
+        run = lambda **kw: f4.run_one("prioritized_sweeping", 0, args, **kw)  # noqa: E731
+    else:
+        import lane_planning as lp
+
+        args = lp.resolve_configs(lp.parse_args(
+            ["--trials", "4", "--trial-time", "5", "--eval-trials", "1"]))  # fmt: skip
+        run = lambda **kw: lp.one_run(1, 50, args, **kw)  # noqa: E731
+    whole = run()
+    path = str(tmp_path / "run.ckpt")
+    with pytest.raises(_Killed):
+        run(checkpoint=_KilledAfterSave(path, 2))
+    capsys.readouterr()
+    continued = run(checkpoint=runner.Checkpoint(path, 2))
+    assert f"continuing from {path} after trial 2" in capsys.readouterr().out
+    timing = TIMING | {"train_cpu"}
+    strip = lambda v: {k: v[k] for k in v if k not in timing}  # noqa: E731
+    assert strip(_untimed(continued)) == strip(_untimed(whole))
+    if script == "lane_planning":  # the planner's state (DBN, queue, its rng) is in play
+        assert whole["planner_updates"] > 0

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -74,24 +75,58 @@ def drive(sim, agent, track: str, speed: float):
             return res.summary, steer
 
 
-def one_run(seed: int, backups: int, args) -> dict:
+@dataclass
+class Training:
+    """A run between two training trials: everything the next trial depends on (learner,
+    planner, their random generators, both simulators), so a checkpoint continues it bit for
+    bit. `cpu` adds up the training CPU time over every continuation."""
+
+    agent: object
+    core: object
+    planner: object
+    sim: object
+    ref_sim: object
+    handcoded: object
+    rows: list[dict] = field(default_factory=list)
+    cpu: float = 0.0
+
+
+def start(seed: int, backups: int, args) -> Training:
     from highway_sim.simulator import SimConfig, Simulator
     from ibrl_controller.evaluation import HandcodedAgent
-    from ibrl_controller.learner.metric import Metric
 
     cfg = SimConfig(max_trial_time=args.trial_time)
     agent, core, planner = build(seed, backups, args)
-    sim, ref_sim, hc = Simulator(cfg, seed=seed), Simulator(cfg, seed=seed), HandcodedAgent()
-    rows, cpu0 = [], time.process_time()
-    for i in range(args.trials):
+    return Training(agent, core, planner, Simulator(cfg, seed=seed), Simulator(cfg, seed=seed),
+                    HandcodedAgent())  # fmt: skip
+
+
+def one_run(seed: int, backups: int, args, checkpoint=None) -> dict:
+    """Train (continuing from `checkpoint`'s state when it holds one, saving it every
+    checkpoint.every trials), then evaluate the greedy policy."""
+    from highway_sim.simulator import SimConfig, Simulator
+    from ibrl_controller.learner.metric import Metric
+
+    cfg = SimConfig(max_trial_time=args.trial_time)
+    run = checkpoint.load() if checkpoint is not None else None
+    if run is None:
+        run = start(seed, backups, args)
+    else:
+        print(f"continuing from {checkpoint.path} after trial {len(run.rows)}", flush=True)
+    core, planner, hc = run.core, run.planner, run.handcoded
+    while len(run.rows) < args.trials:
+        i = len(run.rows)
         c0 = time.process_time()
-        s, _ = drive(sim, agent, args.track, args.speed)
+        s, _ = drive(run.sim, run.agent, args.track, args.speed)
         cpu = time.process_time() - c0
-        h, _ = drive(ref_sim, hc, args.track, args.speed)
-        rows.append(dict(trial=i, reward=s.total_reward, handcoded=h.total_reward,
-                         off_road=s.termination_reason == "off_road", steps=s.steps,
-                         cpu=cpu, instances=int(core.learner.q.count)))  # fmt: skip
-    train_cpu = time.process_time() - cpu0
+        h, _ = drive(run.ref_sim, hc, args.track, args.speed)
+        run.cpu += time.process_time() - c0
+        run.rows.append(dict(trial=i, reward=s.total_reward, handcoded=h.total_reward,
+                             off_road=s.termination_reason == "off_road", steps=s.steps,
+                             cpu=cpu, instances=int(core.learner.q.count)))  # fmt: skip
+        if checkpoint is not None and checkpoint.due(i + 1) and i + 1 < args.trials:
+            checkpoint.save(run)
+    rows, train_cpu = run.rows, run.cpu
     core.cfg.mode = "evaluate"
     ev = []
     for j in range(args.eval_trials):
@@ -149,7 +184,7 @@ def summarise(runs: list[dict], label: str = "") -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--trials", type=int, default=60)
@@ -163,10 +198,16 @@ def main(argv=None) -> int:
     ap.add_argument("--planner-config", default=str(ROOT / "config" / "planner.yaml"))
     ap.add_argument("-P", "--planner-param", action="append", default=[], help="planner NAME=VALUE")
     runner.add_arguments(ap)
+    ap.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                    help="save each run's state every N training trials (0: never)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "lane_planning.json"))
     ap.add_argument("--table", metavar="JSON", nargs="+",
                     help="only print the table of saved runs (one row group per file)")
-    args = ap.parse_args(argv)
+    return ap.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
     if args.table:
         tables = [summarise(json.loads(Path(f).read_text())["runs"], Path(f).stem).splitlines()
                   for f in args.table]  # fmt: skip
@@ -176,7 +217,7 @@ def main(argv=None) -> int:
     resolve_configs(args)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    runs = [runner.Run(f"seed{s}-backups{b}", one_run, (s, b, args))
+    runs = [runner.Run(f"seed{s}-backups{b}", one_run, (s, b, args), args.checkpoint_every)
             for b in args.backups for s in args.seeds]  # fmt: skip
     with runner.session(opts):
         sweep = runner.run_sweep("lane_planning", runs, out.with_name(f"{out.stem}_runs"), opts)
