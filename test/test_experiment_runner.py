@@ -172,7 +172,7 @@ class _KilledAfterSave(runner.Checkpoint):
         raise _Killed
 
 
-@pytest.mark.parametrize("script", ["figure4", "lane_planning"])
+@pytest.mark.parametrize("script", ["figure4", "lane_planning", "tracking"])
 def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, script):
     """In-process, without Ray: a run killed after its checkpoint of trial 2 and started again
     from it returns exactly what the uninterrupted run returns (learning curve, planner
@@ -184,12 +184,18 @@ def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, scrip
             ["--trials", "4", "--trial-time", "10", "--tracks", "oval", "winding", "--speeds",
              "25", "--eval-trials", "1"]))  # fmt: skip
         run = lambda **kw: f4.run_one("prioritized_sweeping", 0, args, **kw)  # noqa: E731
-    else:
+    elif script == "lane_planning":
         import lane_planning as lp
 
         args = lp.resolve_configs(lp.parse_args(
             ["--trials", "4", "--trial-time", "5", "--eval-trials", "1"]))  # fmt: skip
         run = lambda **kw: lp.one_run(1, 50, args, **kw)  # noqa: E731
+    else:
+        import tracking
+
+        args = tracking.parse_args(["--smoke", "--trials", "4"])
+        tracking.resolve_configs(args)
+        run = lambda **kw: tracking.run_job("prioritized_sweeping", 0, args, **kw)  # noqa: E731
     whole = run()
     path = str(tmp_path / "run.ckpt")
     with pytest.raises(_Killed):

@@ -30,6 +30,7 @@ import json
 import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -129,19 +130,45 @@ def baseline(kind: str, sim):
     return IDMController(sim=sim)
 
 
-def run_job(kind: str, seed: int, args) -> dict:
-    """One (controller, seed): training trials, then the greedy evaluation."""
-    t0 = time.process_time()
+@dataclass
+class Training:
+    """A run between two training trials: the simulators (one per scenario), the agents and
+    the learner's core, so a checkpoint continues it bit for bit; `cpu` adds up the CPU time
+    over every continuation."""
+
+    sims: dict
+    agents: dict
+    core: object
+    rows: list[dict] = field(default_factory=list)
+    cpu: float = 0.0
+
+
+def start(kind: str, seed: int, args) -> Training:
     sims = make_sims(args, seed)
     if kind in ("pd", "idm"):
-        agents = {name: baseline(kind, sim) for name, sim in sims.items()}
+        return Training(sims, {name: baseline(kind, sim) for name, sim in sims.items()}, None)
+    agent, core = make_agent(kind, args, seed)
+    return Training(sims, dict.fromkeys(sims, agent), core)
+
+
+def run_job(kind: str, seed: int, args, checkpoint=None) -> dict:
+    """One (controller, seed): training trials (continuing from `checkpoint`'s state when it
+    holds one, saving it every checkpoint.every trials), then the greedy evaluation."""
+    t0 = time.process_time()
+    run = checkpoint.load() if checkpoint is not None else None
+    if run is None:
+        run = start(kind, seed, args)
     else:
-        agent, core = make_agent(kind, args, seed)
-        agents = dict.fromkeys(sims, agent)
-    rows = []
-    for i in range(args.trials):
+        print(f"continuing from {checkpoint.path} after trial {len(run.rows)}", flush=True)
+    sims, agents, core, rows = run.sims, run.agents, run.core, run.rows
+    while len(rows) < args.trials:
+        i = len(rows)
         name = args.scenarios[i % len(args.scenarios)]
         rows.append(dict(trial=i + 1, scenario=name, **run_trial(sims[name], agents[name])))
+        if checkpoint is not None and checkpoint.due(i + 1) and i + 1 < args.trials:
+            run.cpu += time.process_time() - t0
+            t0 = time.process_time()
+            checkpoint.save(run)
     if kind not in ("pd", "idm"):
         core.cfg.mode = "evaluate"  # greedy policy, no learning
         agents = dict.fromkeys(sims, core)
@@ -152,7 +179,7 @@ def run_job(kind: str, seed: int, args) -> dict:
         evals[name] = [run_trial(sim, agent) for _ in range(args.eval_trials)]
     instances = int(core.learner.q.count) if kind not in ("pd", "idm") else 0
     return dict(kind=kind, seed=seed, trials=rows, eval=evals, instances=instances,
-                cpu=time.process_time() - t0)  # fmt: skip
+                cpu=run.cpu + time.process_time() - t0)  # fmt: skip
 
 
 # ---- outputs -------------------------------------------------------------------------------
@@ -230,7 +257,7 @@ def replot(path: Path, args) -> int:
     return 0
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--trials", type=int, default=90, help="training trials per seed")
@@ -240,6 +267,8 @@ def main(argv=None) -> int:
     ap.add_argument("--eval-trials", type=int, default=2, help="greedy trials per scenario")
     ap.add_argument("--trial-time", type=float, default=0.0, help="[s] 0: the scenario's own")
     runner.add_arguments(ap)
+    ap.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                    help="save each run's state every N training trials (0: never)")
     ap.add_argument("--planner-updates", type=int, default=5,
                     help="value-propagation updates per control step (config/planner.yaml: 5)")
     ap.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
@@ -248,17 +277,22 @@ def main(argv=None) -> int:
     ap.add_argument("--title", default="learned acceleration, hand-coded steering")
     ap.add_argument("--replot", metavar="JSON", help="redraw plot and table from a run's JSON")
     args = ap.parse_args(argv)
-    if args.replot:
-        return replot(Path(args.replot), args)
     if args.smoke:
         args.seeds, args.trials, args.eval_trials, args.trial_time = 1, 6, 1, 8.0
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.replot:
+        return replot(Path(args.replot), args)
     resolve_configs(args)
     opts = runner.options(args)
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     # the slowest first (prioritized sweeping: ~10x the model-free CPU per step)
     kinds = [*sorted(args.learners, key=lambda k: k == "model_free"), "pd", "idm"]
-    runs = [runner.Run(f"{k}-seed{s}", run_job, (k, s, args))
+    runs = [runner.Run(f"{k}-seed{s}", run_job, (k, s, args), args.checkpoint_every)
             for k in kinds for s in range(args.seeds)]  # fmt: skip
     t0 = time.perf_counter()
     with runner.session(opts):
