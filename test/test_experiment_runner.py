@@ -172,7 +172,7 @@ class _KilledAfterSave(runner.Checkpoint):
         raise _Killed
 
 
-@pytest.mark.parametrize("script", ["figure4", "lane_planning", "tracking"])
+@pytest.mark.parametrize("script", ["figure4", "lane_planning", "tracking", "forgetting"])
 def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, script):
     """In-process, without Ray: a run killed after its checkpoint of trial 2 and started again
     from it returns exactly what the uninterrupted run returns (learning curve, planner
@@ -190,12 +190,17 @@ def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, scrip
         args = lp.resolve_configs(lp.parse_args(
             ["--trials", "4", "--trial-time", "5", "--eval-trials", "1"]))  # fmt: skip
         run = lambda **kw: lp.one_run(1, 50, args, **kw)  # noqa: E731
-    else:
+    elif script == "tracking":
         import tracking
 
         args = tracking.parse_args(["--smoke", "--trials", "4"])
         tracking.resolve_configs(args)
         run = lambda **kw: tracking.run_job("prioritized_sweeping", 0, args, **kw)  # noqa: E731
+    else:  # both phases, 4 trials of IBRL, evaluations between them
+        import forgetting
+
+        args = forgetting.f4.resolve_configs(forgetting.parse_args(["--smoke"]))
+        run = lambda **kw: forgetting.run_one("ibrl", 0, args, **kw)  # noqa: E731
     whole = run()
     path = str(tmp_path / "run.ckpt")
     with pytest.raises(_Killed):

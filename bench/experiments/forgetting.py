@@ -38,6 +38,7 @@ import math
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -62,15 +63,58 @@ def _cells(track: str, args) -> list[tuple[str, float]]:
     return [(track, float(v)) for v in args.speeds]
 
 
-def run_one(name: str, seed: int, args) -> dict:
-    """One learner, one seed: phase A on winding, phase B on straight, evaluating as it goes."""
+@dataclass
+class Training:
+    """An IBRL run between two training trials: the learner with its simulator (peers.IBRLRun),
+    the evaluations so far and where the run is in its two phases, so a checkpoint continues
+    it bit for bit."""
+
+    run: object
+    curve: list[dict]
+    trial: int = 0  # training trials so far, both phases
+    phase: int = 0  # index into the phases: 0 = A, 1 = B
+    first: int = 0  # the first trial of the current phase
+    next_eval: int = 0  # [steps] when the next evaluation is due
+
+
+def train_ibrl(name: str, seed: int, args, phases, evaluate, checkpoint=None) -> Training:
+    """Phase A then phase B, trial by trial, evaluating every args.eval_every steps (and at
+    each phase's end); from `checkpoint`'s state when it holds one, saved every
+    checkpoint.every trials."""
+    state = checkpoint.load() if checkpoint is not None else None
+    if state is None:
+        build = f4.planning("prioritized_sweeping") if name == "ibrl_ps" else None
+        state = Training(peers.IBRLRun(seed, args, build=build), [])
+        evaluate(state.run, "A", state.curve)
+        state.next_eval = args.eval_every
+    else:
+        print(f"continuing from {checkpoint.path} after trial {state.trial}", flush=True)
+    run = state.run
+    while state.phase < len(phases):
+        phase, schedule, until = phases[state.phase]
+        if run.steps >= until:  # this phase is done: the next one starts here
+            state.phase += 1
+            state.first, state.next_eval = state.trial, run.steps + args.eval_every
+            continue
+        run.train_trial(*schedule.trial(state.trial - state.first))
+        state.trial += 1
+        if run.steps >= state.next_eval or run.steps >= until:
+            evaluate(run, phase, state.curve)
+            state.next_eval += args.eval_every
+        if checkpoint is not None and checkpoint.due(state.trial):
+            checkpoint.save(state)
+    return state
+
+
+def run_one(name: str, seed: int, args, checkpoint=None) -> dict:
+    """One learner, one seed: phase A on winding, phase B on straight, evaluating as it goes
+    (an IBRL run continues from `checkpoint`'s state when it holds one)."""
     from highway_sim.schedule import TrialSchedule
 
-    curve = []
     phase_a = TrialSchedule.of([args.track_a], args.speeds)
     phase_b = TrialSchedule.of([args.track_b], args.speeds)
 
-    def evaluate(run, phase: str) -> None:
+    def evaluate(run, phase: str, curve: list[dict]) -> None:
         agent = run.agent()
         a, off_a = peers.greedy_cost(args, agent, _cells(args.track_a, args))
         eargs = argparse.Namespace(**{**vars(args), "eval_trials": 1})
@@ -84,30 +128,18 @@ def run_one(name: str, seed: int, args) -> dict:
 
     wall = time.perf_counter()
     if name in ("ibrl", "ibrl_ps"):
-        build = f4.planning("prioritized_sweeping") if name == "ibrl_ps" else None
-        run = peers.IBRLRun(seed, args, build=build)
-        evaluate(run, "A")
-        trial = 0
-        for phase, schedule, until in (
-            ("A", phase_a, args.phase_a),
-            ("B", phase_b, args.phase_a + args.phase_b),
-        ):
-            first, next_eval = trial, run.steps + args.eval_every
-            while run.steps < until:
-                track, speed = schedule.trial(trial - first)
-                run.train_trial(track, speed)
-                trial += 1
-                if run.steps >= next_eval or run.steps >= until:
-                    evaluate(run, phase)
-                    next_eval += args.eval_every
-        extra = dict(instances=int(run.core.learner.q.count), trials=trial)
+        phases = (("A", phase_a, args.phase_a), ("B", phase_b, args.phase_a + args.phase_b))
+        state = train_ibrl(name, seed, args, phases, evaluate, checkpoint)
+        run, curve = state.run, state.curve
+        extra = dict(instances=int(run.core.learner.q.count), trials=state.trial)
     else:
+        curve = []
         buffer = args.fifo_buffer if name == "sac_fifo" else None
         run = peers.SB3Run(
             "sac", seed, peers.scaled_env(args.track_a, args.speeds[0], args.trial_time, phase_a),
             buffer_size=buffer,
         )  # fmt: skip
-        evaluate(run, "A")
+        evaluate(run, "A", curve)
         for phase, until in (("A", args.phase_a), ("B", args.phase_a + args.phase_b)):
             if phase == "B":
                 run.set_env(
@@ -115,7 +147,7 @@ def run_one(name: str, seed: int, args) -> dict:
                 )
             while run.steps < until:
                 run.train(min(args.eval_every, until - run.steps))
-                evaluate(run, phase)
+                evaluate(run, phase, curve)
         extra = {}
     return dict(
         name=name, seed=seed, curve=curve, cpu=run.cpu, wall=time.perf_counter() - wall, **extra
@@ -227,6 +259,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--fifo-buffer", type=int, default=None, help="default: --phase-a")
     p.add_argument("--trial-time", type=float, default=60.0)
     runner.add_arguments(p)
+    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="an IBRL run saves its state every N training trials (0: never)")
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     p.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
@@ -277,7 +311,9 @@ def main(argv=None) -> int:
     seeds = dict(ibrl=args.seeds, ibrl_ps=args.seeds, sac=args.sac_seeds,
                  sac_fifo=args.fifo_seeds)  # fmt: skip
     first = args.first_seed
-    runs = [runner.Run(f"{n}-seed{s}", run_one, (n, s, args))
+    every = dict.fromkeys(seeds, 0) | dict(ibrl=args.checkpoint_every,
+                                           ibrl_ps=args.checkpoint_every)  # SB3: none yet
+    runs = [runner.Run(f"{n}-seed{s}", run_one, (n, s, args), every[n])
             for n in args.learners for s in range(first, first + seeds[n])]  # fmt: skip
     print(f"forgetting: {args.phase_a} + {args.phase_b} steps per run; hand-coded cost "
           f"{args.track_a} {hc['a']:.4f}, {args.track_b} {hc['b']:.4f}", flush=True)  # fmt: skip
