@@ -108,6 +108,10 @@ def test_corrupt_stale_and_failed_runs_are_reported_and_run_again(tmp_path, caps
                   runner.Run("c", math.sqrt, (-1.0,))]  # fmt: skip
         with pytest.raises(runner.SweepFailed, match="1 of 3 runs failed"):
             runner.run_sweep("t", second, tmp_path, opts)
+        fresh = runner.SweepOptions(workers=1, fresh=True)  # starts over, in its own folder
+        assert runner.run_sweep("t", first, tmp_path / "f", opts).reused == 0
+        assert runner.run_sweep("t", first, tmp_path / "f", opts).reused == 2
+        assert runner.run_sweep("t", first, tmp_path / "f", fresh).reused == 0
     out = capsys.readouterr().out
     assert "b.json is corrupt" in out and "a.json is stale" in out and "c FAILED" in out
     assert "math domain error" in (tmp_path / "c.failed.txt").read_text()

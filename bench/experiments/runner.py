@@ -341,8 +341,8 @@ class Progress:
         return (
             f"{name}: {self.skipped + self.done}/{self.total} done ({self.skipped} saved), "
             f"{len(self.started)} running, {self.failed} failed | "
-            f"{_clock(time.perf_counter() - self.t0)} elapsed, ETA "
-            f"{'-' if eta is None else _clock(eta)} | CPU/run {cpu}"
+            f"{_clock(time.perf_counter() - self.t0)}, ETA {'-' if eta is None else _clock(eta)}"
+            f" | CPU/run {cpu}"
         )
 
 
@@ -502,7 +502,8 @@ def _receive(gen, run: Run, folder: Path, fingerprint: str, progress: Progress):
 
 def guarded(main: Callable[[list[str] | None], int], argv: list[str] | None = None) -> int:
     """A script's main with the project's CLI error style: bad input (an unreachable
-    --address, a bad option) one line and exit 2; failed runs exit 1 after their tracebacks."""
+    --address, a bad option) one line and exit 2; failed runs exit 1 after their tracebacks;
+    Ctrl-C exits 130."""
     prog = Path(sys.argv[0]).name
     try:
         return int(main(argv) or 0)
@@ -512,3 +513,7 @@ def guarded(main: Callable[[list[str] | None], int], argv: list[str] | None = No
     except SweepFailed as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; the finished runs are saved, the same command resumes",
+              file=sys.stderr)  # fmt: skip
+        return 130
