@@ -387,23 +387,13 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
     raised."""
     import ray
     from rich.console import Console
-    from rich.live import Live
 
     keys = [r.key for r in runs]
     bad = [k for k in keys if not KEY.match(k)]
     if bad or len(set(keys)) != len(keys):
         raise ValueError(f"run keys must be unique file names: {bad or keys}")
-    folder.mkdir(parents=True, exist_ok=True)
-    if opts.fresh:
-        clear(folder)
-    for tmp in folder.glob(".*.tmp"):  # a write cut short by a kill
-        tmp.unlink()
     fingerprints = {r.key: r.fingerprint() for r in runs}
-    for run in runs:  # checkpoints made from other inputs can never be continued
-        keep = checkpoint_path(folder, run.key, fingerprints[run.key])
-        for old in folder.glob(f"{glob.escape(run.key)}.*.ckpt"):
-            if old != keep and re.fullmatch(r"[0-9a-f]{16}", old.name[len(run.key) + 1 : -5]):
-                old.unlink()
+    _tidy(folder, fingerprints, opts.fresh)
     console = Console(soft_wrap=True, highlight=False)
     if not console.is_terminal:  # a log file: whole lines (a terminal crops the live line)
         console.width = 1000
@@ -411,19 +401,11 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
     cpu = 0.0
     todo = []
     for run in runs:
-        saved, why = load_result(folder, run.key, fingerprints[run.key])
-        if saved is not None:
+        saved = _saved(name, folder, run.key, fingerprints[run.key], console)
+        if saved is None:
+            todo.append(run)
+        else:
             values[run.key], cpu = saved.value, cpu + saved.cpu
-            continue
-        if why.startswith("corrupt"):
-            path = result_path(folder, run.key)
-            path.replace(path.with_name(path.name + ".corrupt"))
-            console.print(f"{name}: result file {path} is {why}; kept as {path.name}.corrupt, "
-                          "running it again", markup=False)  # fmt: skip
-        elif why:
-            console.print(f"{name}: result file {result_path(folder, run.key)} is {why}; "
-                          "running it again", markup=False)  # fmt: skip
-        todo.append(run)
     progress, reused = Progress(total=len(runs), skipped=len(values)), len(values)
     if not todo:
         console.print(f"{name}: all {len(runs)} runs saved in {folder}", markup=False)
@@ -437,26 +419,7 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
     pending = {task.remote(importable(r.fn), r.args, _checkpoint(r, folder, fingerprints[r.key])): r
                for r in todo}  # fmt: skip
     failures: dict[str, str] = {}
-    with Live(console=console, refresh_per_second=2, transient=False) as live:
-        live.update(progress.line(name, slots))
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
-            for gen in ready:
-                run = pending.pop(gen)
-                outcome = _receive(gen, run, folder, fingerprints[run.key], progress)
-                if outcome == "started":
-                    pending[gen] = run  # the value is still to come
-                elif isinstance(outcome, Saved):
-                    values[run.key] = outcome.value
-                    live.console.print(f"{name}: {run.key} done, {outcome.wall:.0f} s wall, "
-                                       f"{outcome.cpu:.0f} s CPU", markup=False)  # fmt: skip
-                else:
-                    failures[run.key] = outcome
-                    live.console.print(f"{name}: {run.key} FAILED (traceback in "
-                                       f"{folder / run.key}.failed.txt)", markup=False)  # fmt: skip
-            live.update(progress.line(name, slots))
-    if not console.is_terminal:
-        console.line()  # the live line's last state ends without one off a terminal
+    _watch(name, pending, folder, fingerprints, progress, values, failures, console, slots)
     if failures:
         for key, tb in failures.items():
             console.print(f"\n{name}: run {key} failed:\n{tb}", markup=False)
@@ -464,6 +427,66 @@ def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> S
                           f"({', '.join(failures)}); tracebacks in {folder}/*.failed.txt; the "
                           "same command runs them again and keeps the others")  # fmt: skip
     return SweepResult([values[k] for k in keys], reused, cpu + sum(progress.cpu))
+
+
+def _tidy(folder: Path, fingerprints: dict[str, str], fresh: bool) -> None:
+    """The folder of a sweep, without leftovers: --fresh empties it; writes cut short by a
+    kill and checkpoints made from other inputs (never to be continued) go."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if fresh:
+        clear(folder)
+    for tmp in folder.glob(".*.tmp"):
+        tmp.unlink()
+    for key, fingerprint in fingerprints.items():
+        keep = checkpoint_path(folder, key, fingerprint)
+        for old in folder.glob(f"{glob.escape(key)}.*.ckpt"):
+            if old != keep and re.fullmatch(r"[0-9a-f]{16}", old.name[len(key) + 1 : -5]):
+                old.unlink()
+
+
+def _saved(name: str, folder: Path, key: str, fingerprint: str, console) -> Saved | None:
+    """A run's usable saved result, or None (then it runs; a damaged or stale file is
+    reported, a damaged one kept as .corrupt)."""
+    saved, why = load_result(folder, key, fingerprint)
+    path = result_path(folder, key)
+    if why.startswith("corrupt"):
+        path.replace(path.with_name(path.name + ".corrupt"))
+        console.print(f"{name}: result file {path} is {why}; kept as {path.name}.corrupt, "
+                      "running it again", markup=False)  # fmt: skip
+    elif why:
+        console.print(f"{name}: result file {path} is {why}; running it again", markup=False)
+    return saved
+
+
+def _watch(name: str, pending: dict, folder: Path, fingerprints: dict, progress: Progress,
+           values: dict, failures: dict, console, slots: int) -> None:  # fmt: skip
+    """Receive the items of every pending run until none is left, under the live line."""
+    import ray
+    from rich.live import Live
+
+    try:
+        with Live(console=console, refresh_per_second=2, transient=False) as live:
+            live.update(progress.line(name, slots))
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
+                for gen in ready:
+                    run = pending.pop(gen)
+                    outcome = _receive(gen, run, folder, fingerprints[run.key], progress)
+                    if outcome == "started":
+                        pending[gen] = run  # the value is still to come
+                    elif isinstance(outcome, Saved):
+                        values[run.key] = outcome.value
+                        live.console.print(f"{name}: {run.key} done, {outcome.wall:.0f} s wall, "
+                                           f"{outcome.cpu:.0f} s CPU", markup=False)  # fmt: skip
+                    else:
+                        failures[run.key] = outcome
+                        live.console.print(f"{name}: {run.key} FAILED (traceback in "
+                                           f"{folder / run.key}.failed.txt)",
+                                           markup=False)  # fmt: skip
+                live.update(progress.line(name, slots))
+    finally:
+        if not console.is_terminal:
+            console.line()  # the live line's last state ends without one off a terminal
 
 
 def _checkpoint(run: Run, folder: Path, fingerprint: str) -> Checkpoint | None:
