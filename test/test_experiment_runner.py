@@ -217,3 +217,20 @@ def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, scrip
     assert strip(_untimed(continued)) == strip(_untimed(whole))
     if script == "lane_planning":  # the planner's state (DBN, queue, its rng) is in play
         assert whole["planner_updates"] > 0
+
+
+def test_the_fingerprint_covers_what_a_run_computes_not_where_or_which_runs():
+    import figure4 as f4
+
+    def fingerprint(*argv: str) -> str:
+        args = f4.resolve_configs(f4.parse_args(["--trials", "3", *argv]))
+        return runner.Run("model_free-seed0", f4.run_one, ("model_free", 0, args), 1,
+                          f4.SELECTORS).fingerprint()  # fmt: skip
+
+    base = fingerprint()
+    assert fingerprint("--seeds", "7", "--learners", "model_free", "dyna") == base
+    assert fingerprint("--workers", "5", "--address", "h:1", "--fresh", "--out-dir", "x") == base
+    assert fingerprint("--checkpoint-every", "3") == base
+    assert fingerprint("--trials", "4") != base  # argparse: the last --trials wins
+    assert fingerprint("-p", "learner.bandwidth=0.2") != base
+    assert fingerprint("--eval-trials", "3") != base

@@ -57,6 +57,7 @@ TRACKS = ("figure_eight", "oval", "winding")
 SPEEDS = (15.0, 25.0, 35.0)
 THRESHOLDS = (1.5, 3.0)
 EVAL_SEED = 1000
+SELECTORS = frozenset({"seeds", "learners"})  # options that only choose the sweep's runs
 
 
 # ---- learners: a factory per curve ---------------------------------------------------------
@@ -541,8 +542,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     # the longest runs (planning) first, so the last ones to finish are short
     order = sorted(args.learners, key=lambda n: n == "model_free")
-    runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args), args.checkpoint_every)
-            for name in [*order, "handcoded"] for s in range(args.seeds)]  # fmt: skip
+    runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args), args.checkpoint_every,
+                       SELECTORS) for name in [*order, "handcoded"] for s in range(args.seeds)]
     with runner.session(opts):
         sweep = runner.run_sweep("figure4", runs, out / f"{args.stem}_runs", opts)
     results = sweep.values

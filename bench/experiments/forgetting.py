@@ -313,7 +313,8 @@ def main(argv=None) -> int:
     first = args.first_seed
     every = dict.fromkeys(seeds, 0) | dict(ibrl=args.checkpoint_every,
                                            ibrl_ps=args.checkpoint_every)  # SB3: none yet
-    runs = [runner.Run(f"{n}-seed{s}", run_one, (n, s, args), every[n])
+    selectors = frozenset({"learners", "seeds", "first_seed", "sac_seeds", "fifo_seeds"})
+    runs = [runner.Run(f"{n}-seed{s}", run_one, (n, s, args), every[n], selectors)
             for n in args.learners for s in range(first, first + seeds[n])]  # fmt: skip
     print(f"forgetting: {args.phase_a} + {args.phase_b} steps per run; hand-coded cost "
           f"{args.track_a} {hc['a']:.4f}, {args.track_b} {hc['b']:.4f}", flush=True)  # fmt: skip

@@ -217,7 +217,8 @@ def main(argv=None) -> int:
     resolve_configs(args)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    runs = [runner.Run(f"seed{s}-backups{b}", one_run, (s, b, args), args.checkpoint_every)
+    runs = [runner.Run(f"seed{s}-backups{b}", one_run, (s, b, args), args.checkpoint_every,
+                       frozenset({"seeds", "backups"}))
             for b in args.backups for s in args.seeds]  # fmt: skip
     with runner.session(opts):
         sweep = runner.run_sweep("lane_planning", runs, out.with_name(f"{out.stem}_runs"), opts)

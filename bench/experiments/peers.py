@@ -491,7 +491,8 @@ def learner_job(name: str, seed: int, args) -> dict:
 
 def run_learners(args, opts: runner.SweepOptions) -> None:
     t0 = time.perf_counter()
-    runs = [runner.Run(f"{n}-seed{s}", learner_job, (n, s, args))
+    selectors = frozenset({"seeds", "learners", "part", "reuse_tuning"})
+    runs = [runner.Run(f"{n}-seed{s}", learner_job, (n, s, args), selectors=selectors)
             for n in args.learners for s in range(args.seeds)]  # fmt: skip
     hc_cost, _ = greedy_cost(args, f4._handcoded(), args.cells)
     print(

@@ -48,14 +48,10 @@ ROOT = HERE.parents[1]
 # node needs the same checkout at the same path, docs/experiments.md)
 WORKER_PATH = (HERE, ROOT / "bench", ROOT / "src" / "highway_sim", ROOT / "src" / "ibrl_controller")
 FORMAT, FORMAT_VERSION = "ibrl-run-result", 1
-# options that say where a sweep runs or which runs it has (each run gets its own seed, learner
-# and cell as arguments), not what a run computes: left out of a run's fingerprint, so adding
-# seeds or moving to a cluster keeps the finished runs
-NOT_RUN_INPUTS = frozenset({
-    "workers", "address", "fresh", "out_dir", "replot", "title", "table", "command", "smoke",
-    "seeds", "first_seed", "sac_seeds", "fifo_seeds", "learners", "cells", "backups", "part",
-    "reuse_tuning", "strategies", "checkpoint_every",
-})  # fmt: skip
+# options that say where and how a sweep runs, or what is done with its results, not what a
+# run computes: left out of every run's fingerprint (moving to a cluster keeps the finished runs)
+NOT_RUN_INPUTS = frozenset({"workers", "address", "fresh", "out_dir", "checkpoint_every",
+                            "replot", "title", "table", "command"})  # fmt: skip
 PROBE_TIMEOUT_S = 10.0  # ray.init retries an unreachable head for minutes; this is the deadline
 KEY = re.compile(r"^[A-Za-z0-9_.@=+-]+$")
 ANSI = re.compile(r"\x1b\[[0-9;]*m")
@@ -79,11 +75,16 @@ class Run:
     fn: Callable[..., object]
     args: tuple
     checkpoint_every: int = 0  # trials between checkpoints of the run's state (0: none)
+    # options of the script that only choose which runs the sweep has (--seeds, --learners:
+    # each run gets its own seed and learner as arguments), so adding seeds keeps the others
+    selectors: frozenset[str] = frozenset()
 
     def fingerprint(self) -> str:
-        """sha256 of the function's name and the run's inputs (sweep-only options left out)."""
+        """sha256 of the function's name and the run's inputs (NOT_RUN_INPUTS and the
+        selectors left out of argparse namespaces)."""
         fn = importable(self.fn)
-        text = json.dumps([f"{fn.__module__}.{fn.__qualname__}", _inputs(self.args)],
+        skip = NOT_RUN_INPUTS | self.selectors
+        text = json.dumps([f"{fn.__module__}.{fn.__qualname__}", _inputs(self.args, skip)],
                           sort_keys=True, default=repr)  # fmt: skip
         return hashlib.sha256(text.encode()).hexdigest()
 
@@ -124,14 +125,15 @@ def importable(fn: Callable) -> Callable:
     return getattr(module, fn.__qualname__)
 
 
-def _inputs(value):
-    """A run's arguments as plain data for the fingerprint (argparse namespaces as dicts)."""
+def _inputs(value, skip: frozenset[str]):
+    """A run's arguments as plain data for the fingerprint (argparse namespaces as dicts,
+    without the options in `skip`)."""
     if isinstance(value, argparse.Namespace):
-        value = {k: v for k, v in vars(value).items() if k not in NOT_RUN_INPUTS}
+        value = {k: v for k, v in vars(value).items() if k not in skip}
     if isinstance(value, dict):
-        return {str(k): _inputs(v) for k, v in value.items()}
+        return {str(k): _inputs(v, skip) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_inputs(v) for v in value]
+        return [_inputs(v, skip) for v in value]
     return value
 
 
@@ -378,7 +380,7 @@ def where(opts: SweepOptions) -> str:
     """Where the runs ran, for a results header."""
     if opts.address:
         return f"Ray cluster at {opts.address}"
-    return f"embedded Ray, {opts.workers} workers"
+    return f"embedded Ray, {opts.workers} worker{'s' if opts.workers != 1 else ''}"
 
 
 def run_sweep(name: str, runs: list[Run], folder: Path, opts: SweepOptions) -> SweepResult:

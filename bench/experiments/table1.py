@@ -44,6 +44,7 @@ import runner
 CELLS = ("oval@15", "oval@25", "winding_highway@35", "winding_highway@45")
 COMPLEX_PARAMS = ("features=[lookahead_offset_long_sqrt]", "steering_range=0.02")
 G = 9.81
+SELECTORS = frozenset({"seeds", "learners", "cells"})  # options that only choose the runs
 
 
 def parse_cell(text: str) -> tuple[str, float]:
@@ -280,7 +281,7 @@ def main(argv=None) -> int:
     # planning runs first (the longest), then model-free, then the cheap hand-coded runs
     order = [*sorted(args.learners, key=lambda n: n == "model_free"), "handcoded"]
     runs = [runner.Run(f"{n}-{key(t, v)}-seed{s}", run_cell, (n, t, v, s, args),
-                       args.checkpoint_every)
+                       args.checkpoint_every, SELECTORS)
             for n in order for (t, v) in cells for s in range(args.seeds)]  # fmt: skip
     with runner.session(opts):
         sweep = runner.run_sweep("table1", runs, out / f"{args.stem}_runs", opts)

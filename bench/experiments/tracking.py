@@ -292,7 +292,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     # the slowest first (prioritized sweeping: ~10x the model-free CPU per step)
     kinds = [*sorted(args.learners, key=lambda k: k == "model_free"), "pd", "idm"]
-    runs = [runner.Run(f"{k}-seed{s}", run_job, (k, s, args), args.checkpoint_every)
+    runs = [runner.Run(f"{k}-seed{s}", run_job, (k, s, args), args.checkpoint_every,
+                       frozenset({"seeds", "learners"}))
             for k in kinds for s in range(args.seeds)]  # fmt: skip
     t0 = time.perf_counter()
     with runner.session(opts):
