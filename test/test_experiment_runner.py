@@ -176,7 +176,7 @@ class _KilledAfterSave(runner.Checkpoint):
         raise _Killed
 
 
-@pytest.mark.parametrize("script", ["figure4", "lane_planning", "tracking", "forgetting"])
+@pytest.mark.parametrize("script", ["figure4", "lane_planning", "tracking", "forgetting", "peers"])
 def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, script):
     """In-process, without Ray: a run killed after its checkpoint of trial 2 and started again
     from it returns exactly what the uninterrupted run returns (learning curve, planner
@@ -200,11 +200,17 @@ def test_a_run_continues_from_its_checkpoint_bit_for_bit(tmp_path, capsys, scrip
         args = tracking.parse_args(["--smoke", "--trials", "4"])
         tracking.resolve_configs(args)
         run = lambda **kw: tracking.run_job("prioritized_sweeping", 0, args, **kw)  # noqa: E731
-    else:  # both phases, 4 trials of IBRL, evaluations between them
+    elif script == "forgetting":  # both phases, 4 trials of IBRL, evaluations between them
         import forgetting
 
         args = forgetting.f4.resolve_configs(forgetting.parse_args(["--smoke"]))
         run = lambda **kw: forgetting.run_one("ibrl", 0, args, **kw)  # noqa: E731
+    else:
+        import peers
+
+        argv = ["--part", "learners", "--smoke", "--learners", "ibrl"]
+        args = peers.learner_args(peers.f4.resolve_configs(peers.parse_args(argv)))
+        run = lambda **kw: peers.learner_job("ibrl", 0, args, **kw)  # noqa: E731
     whole = run()
     path = str(tmp_path / "run.ckpt")
     with pytest.raises(_Killed):

@@ -41,6 +41,7 @@ import math
 import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -451,38 +452,54 @@ def greedy_cost(args, agent, cells) -> tuple[float, int]:
     return cost, sum(t["off_road"] for ts in trials.values() for t in ts)
 
 
-def learner_job(name: str, seed: int, args) -> dict:
+@dataclass
+class IBRLTraining:
+    """An IBRL learner run between two trials (the learner with its simulator, the
+    evaluations so far, when the next one is due), so a checkpoint continues it bit for bit."""
+
+    run: IBRLRun
+    curve: list[dict]
+    next_eval: int
+
+
+def learner_job(name: str, seed: int, args, checkpoint=None) -> dict:
     """Train one learner with one seed on args.cells (trial i on schedule cell i mod n);
-    greedy evaluation on every cell every eval_every steps."""
+    greedy evaluation on every cell every eval_every steps. An IBRL run continues from
+    `checkpoint`'s state when it holds one and saves it every checkpoint.every trials."""
     from highway_sim.schedule import TrialSchedule
 
     cells = args.cells
     schedule = TrialSchedule.of(list(dict.fromkeys(t for t, _ in cells)),
                                 list(dict.fromkeys(v for _, v in cells)))  # fmt: skip
-    curve = []
 
-    def evaluate(run, agent):
-        cost, off = greedy_cost(args, agent, cells)
-        curve.append(dict(steps=run.steps, cpu=run.cpu, wall=run.wall, cost=cost, off_road=off))
+    def evaluation(run) -> dict:
+        cost, off = greedy_cost(args, run.agent(), cells)
+        return dict(steps=run.steps, cpu=run.cpu, wall=run.wall, cost=cost, off_road=off)
 
     wall = time.perf_counter()
     if name == "ibrl":
-        run = IBRLRun(seed, args)
-        evaluate(run, run.agent())
-        next_eval = args.eval_every
+        state = checkpoint.load() if checkpoint is not None else None
+        if state is None:
+            run = IBRLRun(seed, args)
+            state = IBRLTraining(run, [evaluation(run)], args.eval_every)
+        else:
+            print(f"continuing from {checkpoint.path} after trial {state.run.trials}", flush=True)
+        run, curve = state.run, state.curve
         while run.steps < args.steps:
             run.train_trial(*schedule.trial(run.trials))
-            if run.steps >= next_eval or run.steps >= args.steps:
-                evaluate(run, run.agent())
-                next_eval += args.eval_every
+            if run.steps >= state.next_eval or run.steps >= args.steps:
+                curve.append(evaluation(run))
+                state.next_eval += args.eval_every
+            if checkpoint is not None and checkpoint.due(run.trials):
+                checkpoint.save(state)
         extra = dict(instances=int(run.core.learner.q.count), episodes=run.episodes)
     else:
         track, speed = cells[0]
         run = SB3Run(name, seed, scaled_env(track, speed, args.trial_time, schedule))
-        evaluate(run, run.agent())
+        curve = [evaluation(run)]
         while run.steps < args.steps:
             run.train(min(args.eval_every, args.steps - run.steps))
-            evaluate(run, run.agent())
+            curve.append(evaluation(run))
         extra = {}
     return dict(
         name=name, seed=seed, curve=curve, cpu=run.cpu, wall=time.perf_counter() - wall, **extra
@@ -492,7 +509,8 @@ def learner_job(name: str, seed: int, args) -> dict:
 def run_learners(args, opts: runner.SweepOptions) -> None:
     t0 = time.perf_counter()
     selectors = frozenset({"seeds", "learners", "part", "reuse_tuning"})
-    runs = [runner.Run(f"{n}-seed{s}", learner_job, (n, s, args), selectors=selectors)
+    every = {n: args.checkpoint_every if n == "ibrl" else 0 for n in args.learners}
+    runs = [runner.Run(f"{n}-seed{s}", learner_job, (n, s, args), every[n], selectors)
             for n in args.learners for s in range(args.seeds)]  # fmt: skip
     hc_cost, _ = greedy_cost(args, f4._handcoded(), args.cells)
     print(
@@ -640,6 +658,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--schedule", action="store_true",
         help="train and evaluate on Figure 4's 9 track/speed cells instead of --task",
     )  # fmt: skip
+    g.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
+                   help="an IBRL run saves its state every N training trials (0: never)")
     g.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     g.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
     args = p.parse_args(argv)
