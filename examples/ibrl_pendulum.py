@@ -4,15 +4,15 @@
     .venv/bin/python examples/ibrl_pendulum.py --episodes 60 --seed 0 --no-plan
     .venv/bin/python examples/ibrl_pendulum.py --set gamma=0.95 --set value_estimator=single
 
-Planning (on unless --no-plan): a Planner on the learner running Dyna on the sample model
-(``outcomes: observed``: 50 backups per step of recorded real transitions, each through the
-planner's value propagation with its support and bound guards), reward_max 0 (every Pendulum
-reward is <= 0). The planner also learns the pendulum DBN (PENDULUM_MODEL: the dynamics are
-linear in these product terms of (cos, sin, thdot, torque) to first order in dt; the reward
--(theta^2 + 0.1 thdot^2 + 0.001 u^2) fitted on cos, cos^2, thdot^2, torque^2, since theta^2 is
-no linear function of the observation). Planning on that DBN instead (the paper's model):
---set-planner strategy=prioritized_sweeping --set-planner outcomes=model
---set-planner budget_updates=500. --set-planner overrides any planner parameter.
+Planning (on unless --no-plan): a Planner on the learner running Dyna (50 backups per step of
+random stored pairs, each through the planner's value propagation with its support and bound
+guards) on the pendulum DBN (PENDULUM_MODEL: the dynamics are linear in these product terms of
+(cos, sin, thdot, torque) to first order in dt; the reward -(theta^2 + 0.1 thdot^2 + 0.001
+u^2) fitted on cos, cos^2, thdot^2, torque^2, since theta^2 is no linear function of the
+observation), reward_max 0 for learner and planner (every Pendulum reward is <= 0). Other
+planners (docs/results.md compares them): --set-planner outcomes=observed (Dyna on recorded
+real transitions), --set-planner strategy=prioritized_sweeping --set-planner
+budget_updates=500 (the batched sweep). --set-planner overrides any planner parameter.
 
 Prints the return of every training episode (a random policy gets about -1200 per episode),
 then the mean return of greedy evaluation episodes (no learning) and the learner's counters.
@@ -50,6 +50,7 @@ PENDULUM = {
     "epsilon_initial": 0.3,
     "epsilon_decay": 0.05,
     "exploration_sigma": 0.5,
+    "reward_max": 0.0,  # every Pendulum reward is <= 0: no stored value above 0
 }
 
 
@@ -63,9 +64,9 @@ PENDULUM_MODEL = {
     ],
     "terminal": "",
     "reward_max": 0.0,
-    # the sample model: the DBN's reward line errs by up to 0.9 near the top (docs/results.md)
+    # Dyna's per-pair backups (fresh argsups): the batched sweep does less here (docs/results.md)
     "strategy": "dyna",
-    "outcomes": "observed",
+    "outcomes": "model",
     "budget_updates": 50,
 }
 

@@ -48,6 +48,16 @@ def test_nothing_is_dropped_before_the_warmup():
     assert rel.relevant.all()
 
 
+def test_first_estimate_comes_at_the_warmup_then_every_n():
+    """A warm-up shorter than the period still gives the first estimate at the warm-up."""
+    for warmup, every, first, second in ((100, 250, 100, 350), (500, 250, 500, 750)):
+        rel = Relevance(4, 1, t_threshold=5.0, min_effect=0.02, warmup=warmup, every=every)
+        estimates = []
+        rel.edges = lambda: estimates.append(rel.count) or np.zeros((4, 5), bool)
+        fed(rel, second)
+        assert estimates == [first, second], (warmup, every, estimates)
+
+
 def test_closure_follows_paths_to_the_reward():
     # 3 -> 2 -> 1 -> reward; 0 -> 0 only
     e = np.zeros((4, 5), bool)

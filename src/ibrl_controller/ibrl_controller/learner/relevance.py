@@ -52,8 +52,9 @@ class Relevance:
         return np.concatenate([[1.0], u, u[: self.state_dim] ** 2])
 
     def observe(self, u: np.ndarray, u_next: np.ndarray, reward: float) -> bool:
-        """Add one transition (scaled state-action, scaled next state, reward); every ``every``
-        transitions after ``warmup`` re-estimate the relevant set. True when it changed."""
+        """Add one transition (scaled state-action, scaled next state, reward); the relevant
+        set is estimated after ``warmup`` transitions, then every ``every``. True when it
+        changed."""
         phi = self.features(u)
         y = np.concatenate([u_next, [reward]])
         self.xtx += np.outer(phi, phi)
@@ -61,7 +62,9 @@ class Relevance:
         self.yty += y * y
         self.count += 1
         self.since += 1
-        if self.count < self.warmup or self.since < self.every:
+        if self.count < self.warmup:
+            return False
+        if self.count > self.warmup and self.since < self.every:  # first estimate at warmup
             return False
         self.since = 0
         new = self.closure(self.edges())
