@@ -3,6 +3,7 @@ ancestors are kept, pure noise and variables that only predict themselves are dr
 holds dropped dimensions at sigma_min_eig, and a checkpoint keeps it all."""
 
 import numpy as np
+import pytest
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.metric import Metric
@@ -48,14 +49,19 @@ def test_nothing_is_dropped_before_the_warmup():
     assert rel.relevant.all()
 
 
-def test_first_estimate_comes_at_the_warmup_then_every_n():
+class CountingRelevance(Relevance):
+    """Relevance that records the transition count of every estimate."""
+
+    def edges(self) -> np.ndarray:
+        self.estimates = [*getattr(self, "estimates", []), self.count]
+        return super().edges()
+
+
+@pytest.mark.parametrize("warmup,every,first,second", [(100, 250, 100, 350), (500, 250, 500, 750)])
+def test_first_estimate_comes_at_the_warmup_then_every_n(warmup, every, first, second):
     """A warm-up shorter than the period still gives the first estimate at the warm-up."""
-    for warmup, every, first, second in ((100, 250, 100, 350), (500, 250, 500, 750)):
-        rel = Relevance(4, 1, t_threshold=5.0, min_effect=0.02, warmup=warmup, every=every)
-        estimates = []
-        rel.edges = lambda: estimates.append(rel.count) or np.zeros((4, 5), bool)
-        fed(rel, second)
-        assert estimates == [first, second], (warmup, every, estimates)
+    rel = fed(CountingRelevance(4, 1, 5.0, 0.02, warmup=warmup, every=every), second)
+    assert rel.estimates == [first, second]
 
 
 def test_closure_follows_paths_to_the_reward():
