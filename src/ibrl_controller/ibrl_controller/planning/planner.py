@@ -350,7 +350,7 @@ class Planner:
                 dry = True
                 break
             x, slot = pick[:2]
-            result = self.propagate(x, pick[2] if len(pick) > 2 else None)
+            result = self.propagate(x, *pick[2:])  # an observed outcome, when the pair has one
             self.strategy.after_backup(x, slot, result)
             n += 1
         if dry and b.cfg.mode == "time":
