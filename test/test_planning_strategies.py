@@ -369,9 +369,14 @@ def test_batched_sweep_rows_use_the_configured_outcomes(outcomes):
     learner.q.check_consistency()
 
 
-def test_unknown_outcomes_are_refused():
+def test_unknown_or_unused_outcomes_are_refused():
     with pytest.raises(ValueError, match="outcomes='replay'"):
         PlannerConfig(outcomes="replay")
+    for kw in ({"strategy": "forward"}, {"backup": "single"}, {"strategy": "none"}):
+        with pytest.raises(ValueError, match="only dyna and batched prioritized sweeping"):
+            PlannerConfig(outcomes="observed", **kw)
+    PlannerConfig(outcomes="observed", strategy="dyna")  # both users accept it
+    PlannerConfig(outcomes="observed_reward")
 
 
 @pytest.mark.parametrize("outcomes", ["observed_reward", "observed"])

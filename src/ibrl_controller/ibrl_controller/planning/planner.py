@@ -93,6 +93,11 @@ class PlannerConfig:
             raise ValueError(f"backup={self.backup!r}: must be 'batched' or 'single'")
         if self.outcomes not in OUTCOMES:
             raise ValueError(f"outcomes={self.outcomes!r}: must be one of {list(OUTCOMES)}")
+        batched = self.strategy == "prioritized_sweeping" and self.backup == "batched"
+        if self.outcomes != "model" and not (batched or self.strategy == "dyna"):
+            raise ValueError(f"outcomes={self.outcomes!r}: only dyna and batched prioritized "
+                             f"sweeping use it (strategy {self.strategy!r}, backup "
+                             f"{self.backup!r})")  # fmt: skip
         if int(self.refreshes) < 0:
             raise ValueError(f"refreshes={self.refreshes!r}: must be >= 0")
         if np.isnan(float(self.reward_max)):
