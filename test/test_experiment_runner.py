@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -90,8 +91,9 @@ def test_sweep_killed_part_way_resumes_to_the_uninterrupted_results(tmp_path):
     proc = subprocess.run(_figure4(cut), capture_output=True, text=True, timeout=180, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     assert f"6 runs, {len(saved)} saved" in proc.stdout
-    assert proc.stdout.count(" done, ") == 6 - len(saved)  # only the unfinished ones ran
-    assert "continuing from" in proc.stdout  # the killed run from its checkpoint
+    done = re.findall(r"^figure4: [^\s/]+ done\b", proc.stdout, re.M)  # not the live line
+    assert len(done) == 6 - len(saved)  # only the unfinished ones ran
+    assert "(started from its checkpoint)" in proc.stdout  # the killed run
     assert not list(folder.glob(".*.tmp")) and not list(folder.glob("*.ckpt"))
     assert _runs(cut) == _runs(whole)
 

@@ -307,9 +307,11 @@ def _execute(fn: Callable, args: tuple, checkpoint: Checkpoint | None):
     runs), then the value with this process's CPU time and the wall time."""
     node = f"{socket.gethostname()}:{os.getpid()}"
     yield node
+    # told to the driver with the value: a worker's own prints reach it late or not at all
+    resumed = checkpoint is not None and os.path.exists(checkpoint.path)
     cpu, wall = time.process_time(), time.perf_counter()
     value = fn(*args) if checkpoint is None else fn(*args, checkpoint=checkpoint)
-    yield Saved(value, time.process_time() - cpu, time.perf_counter() - wall), node
+    yield Saved(value, time.process_time() - cpu, time.perf_counter() - wall), node, resumed
 
 
 # ---- progress ------------------------------------------------------------------------------
@@ -324,6 +326,7 @@ class Progress:
     started: dict[str, float] = field(default_factory=dict)  # running: key -> start time
     cpu: list[float] = field(default_factory=list)
     wall: list[float] = field(default_factory=list)
+    resumed: set[str] = field(default_factory=set)  # runs that started from a checkpoint
     t0: float = field(default_factory=time.perf_counter)
 
     def eta(self, slots: int) -> float | None:
@@ -478,8 +481,10 @@ def _watch(name: str, pending: dict, folder: Path, fingerprints: dict, progress:
                         pending[gen] = run  # the value is still to come
                     elif isinstance(outcome, Saved):
                         values[run.key] = outcome.value
-                        live.console.print(f"{name}: {run.key} done, {outcome.wall:.0f} s wall, "
-                                           f"{outcome.cpu:.0f} s CPU", markup=False)  # fmt: skip
+                        how = " (started from its checkpoint)" * (run.key in progress.resumed)
+                        live.console.print(f"{name}: {run.key} done{how}, {outcome.wall:.0f} s "
+                                           f"wall, {outcome.cpu:.0f} s CPU",
+                                           markup=False)  # fmt: skip
                     else:
                         failures[run.key] = outcome
                         live.console.print(f"{name}: {run.key} FAILED (traceback in "
@@ -517,7 +522,9 @@ def _receive(gen, run: Run, folder: Path, fingerprint: str, progress: Progress):
         tb = _traceback(item)
         (folder / f"{run.key}.failed.txt").write_text(tb + "\n", encoding="utf-8")
         return tb
-    saved, node = item
+    saved, node, resumed = item
+    if resumed:
+        progress.resumed.add(run.key)
     saved = write_result(folder, run.key, fingerprint, saved, node)
     progress.done += 1
     progress.cpu.append(saved.cpu)
