@@ -12,6 +12,8 @@ ibrl_controller_node:
     steering_reference: "feedforward"   # none (learn the wheel angle) | feedforward (learn a correction around asin(W kappa))
     feedforward_preview: -1        # curvature the feed-forward uses: -1 under the car, i = preview i
     steering_range: 0.05           # [rad] half-range of the learned steering action
+    steering_action: "angle"       # angle | lateral_acceleration (m/s^2, turned into a tyre angle by the simple model's inverse)
+    lateral_acceleration_range: 2.0  # [m/s^2] half-range of the learned action when steering_action is lateral_acceleration
     max_steering: 0.15             # [rad] limit of published steering commands
     throttle: "speed_controller"   # speed_controller | learned
     steering: "learned"            # learned | handcoded (the lane keeper steers; vehicle tracking, docs/traffic.md)

@@ -95,3 +95,28 @@ def test_learned_throttle_uses_a_second_action_dimension():
     core.begin_trial()
     s, a = core.step(obs)
     assert abs(a) <= core.cfg.acceleration_range and math.isfinite(s)
+
+
+@pytest.mark.parametrize("speed", [15.0, 35.0])
+def test_a_lateral_acceleration_action_has_the_same_effect_at_every_speed(speed):
+    """steering_action lateral_acceleration: holding action a for one step changes the
+    lateral offset's rate v sin(e) by a dt on a curve, whatever the speed."""
+    cfg = ControllerConfig(
+        features=("lateral_offset", "offset_rate"),
+        steering_action="lateral_acceleration",
+        lateral_acceleration_range=2.0,
+    )
+    core = ControllerCore(cfg)
+    assert np.array_equal(core.action_box()[1], [2.0])
+    start = SimConfig(track="figure_eight", speed=speed, seed=3)
+    sim = Simulator(dataclasses.replace(start, initial_heading_error_max=0.0,
+                                        initial_lateral_offset_max=0.0))  # fmt: skip
+    obs = sim.reset()
+    assert abs(obs.curvature) > 1e-3  # on a curve: the feed-forward part matters
+    for a in (1.5, -1.5):
+        before = core.features(obs)[1]
+        steering, _ = core.command_from_action(obs, np.array([a]))
+        assert abs(steering) < cfg.max_steering
+        obs = sim.step(steering, 0.0).observation
+        rate_change = core.features(obs)[1] - before
+        assert rate_change == pytest.approx(a * 0.1, rel=0.1)

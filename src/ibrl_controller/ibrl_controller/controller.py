@@ -10,6 +10,13 @@ Action parametrisation (`steering_reference`):
   feedforward  the learned action is a correction around the curvature feed-forward
                asin(W kappa) of the hand-coded controller (Section 3): the learner only has
                to learn the feedback part. Both are measured in docs/results.md.
+Unit of the learned steering action (`steering_action`):
+  angle                 radians of tyre angle (within +-steering_range).
+  lateral_acceleration  m/s^2 of lane-frame lateral acceleration (within
+               +-lateral_acceleration_range), turned into a tyre angle by the simple model's
+               inverse, asin(W (kappa + a / v^2)) (kappa = 0 without the feed-forward): the same
+               action has the same effect on (y, dy/dt) at every speed, so one learner can
+               generalise across speeds (domain knowledge: the kinematic bicycle model).
 Throttle (`throttle`): held by a P speed controller (the paper's lane-following learner
 controls only the steering), or learned as a second action dimension.
 Steering (`steering`): learned (above), or held by the hand-coded lane keeper
@@ -35,6 +42,9 @@ from ibrl_controller.learner.config import ConfigError
 DEFAULT_FEATURES = ("lookahead_offset_sqrt",)
 # The full lane state, which the planner's DBN structure (config/planner.yaml) is written for.
 LANE_FEATURES = ("lateral_offset", "heading_error", "curvature", "preview_curvature_2")
+# [m/s] below this the lateral-acceleration action is converted as if at this speed: a / v^2
+# would ask for full lock at a standstill.
+MIN_SPEED_FOR_LATERAL_ACCELERATION = 5.0
 
 
 @dataclass
@@ -46,6 +56,8 @@ class ControllerConfig:
     steering_reference: str = "feedforward"  # none | feedforward
     feedforward_preview: int = -1  # curvature for the feed-forward: -1 under the car, i: preview i
     steering_range: float = 0.05  # [rad] half-range of the learned steering action
+    steering_action: str = "angle"  # angle | lateral_acceleration (unit of the learned action)
+    lateral_acceleration_range: float = 2.0  # [m/s^2] half-range of a lateral-acceleration action
     max_steering: float = 0.15  # [rad] limit of the published steering command
     throttle: str = "speed_controller"  # speed_controller | learned
     steering: str = "learned"  # learned | handcoded (the lane keeper; needs throttle learned)
@@ -65,13 +77,16 @@ class ControllerConfig:
         choices = {
             "mode": ("learn", "evaluate"),
             "steering_reference": ("none", "feedforward"),
+            "steering_action": ("angle", "lateral_acceleration"),
             "throttle": ("speed_controller", "learned"),
             "steering": ("learned", "handcoded"),
         }
         for name, valid in choices.items():
             if getattr(self, name) not in valid:
                 raise ValueError(f"{name}={getattr(self, name)!r}: must be one of {valid}")
-        for name in ("steering_range", "max_steering", "acceleration_range", "wheelbase"):
+        positive = ("steering_range", "lateral_acceleration_range", "max_steering",
+                    "acceleration_range", "wheelbase")  # fmt: skip
+        for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r}: must be a finite number > 0")
@@ -130,9 +145,15 @@ class ControllerCore:
             self.lane_keeper = HandcodedController()  # tuned gains of the obs' dynamics
 
     def action_box(self) -> tuple[np.ndarray, np.ndarray]:
-        half = [self.cfg.steering_range] if self.cfg.steering == "learned" else []
-        if self.cfg.throttle == "learned":
-            half.append(self.cfg.acceleration_range)
+        cfg = self.cfg
+        steering_half = (
+            cfg.lateral_acceleration_range
+            if cfg.steering_action == "lateral_acceleration"
+            else cfg.steering_range
+        )
+        half = [steering_half] if cfg.steering == "learned" else []
+        if cfg.throttle == "learned":
+            half.append(cfg.acceleration_range)
         half = np.array(half)
         return -half, half
 
@@ -179,20 +200,33 @@ class ControllerCore:
         cfg = self.cfg
         if self.lane_keeper is not None:  # the action is the acceleration alone
             return self.clamp(self.lane_keeper.command(obs)[0], float(action[0]))
-        steering = float(action[0])
-        if cfg.steering_reference == "feedforward":
-            steering += self.feedforward(obs)
+        if cfg.steering_action == "lateral_acceleration":
+            steering = self.steering_for_lateral_acceleration(obs, float(action[0]))
+        else:
+            steering = float(action[0])
+            if cfg.steering_reference == "feedforward":
+                steering += self.feedforward(obs)
         if cfg.throttle == "learned":
             acceleration = float(action[1])
         else:
             acceleration = cfg.speed_gain * (obs.target_speed - obs.speed)
         return self.clamp(steering, acceleration)
 
+    def feedforward_curvature(self, obs) -> float:
+        i = self.cfg.feedforward_preview
+        return obs.curvature if i < 0 else obs.preview_curvature[i]
+
     def feedforward(self, obs) -> float:
         """Tyre angle that holds the curve: asin(W kappa) (Section 3)."""
-        i = self.cfg.feedforward_preview
-        kappa = obs.curvature if i < 0 else obs.preview_curvature[i]
-        return math.asin(max(-1.0, min(1.0, self.cfg.wheelbase * kappa)))
+        return math.asin(max(-1.0, min(1.0, self.cfg.wheelbase * self.feedforward_curvature(obs))))
+
+    def steering_for_lateral_acceleration(self, obs, a: float) -> float:
+        """Tyre angle whose lane-frame lateral acceleration is `a` in the simple model:
+        d2y/dt2 = v^2 (sin(alpha) / W - kappa) for small e, so alpha = asin(W (kappa + a / v^2))."""
+        feedforward = self.cfg.steering_reference == "feedforward"
+        kappa = self.feedforward_curvature(obs) if feedforward else 0.0
+        v2 = max(obs.speed, MIN_SPEED_FOR_LATERAL_ACCELERATION) ** 2
+        return math.asin(max(-1.0, min(1.0, self.cfg.wheelbase * (kappa + a / v2))))
 
     def clamp(self, steering: float, acceleration: float) -> tuple[float, float]:
         """Published commands are always finite and within the configured limits."""

@@ -88,6 +88,9 @@ FEATURES: dict[str, Feature] = {
                     f"curvature at the {i}-th preview distance ahead", _preview(i))
             for i in range(8)
         ],
+        Feature("offset_rate", "m/s", (-1.0, 1.0),
+                "rate of change of the lateral offset, v sin(e) (lane frame)",
+                lambda o: o.speed * math.sin(o.heading_error)),
         Feature("speed", "m/s", (15.0, 45.0), "longitudinal speed", lambda o: o.speed),
         Feature("speed_error", "m/s", (-5.0, 5.0), "speed minus target speed",
                 lambda o: o.speed - o.target_speed),
