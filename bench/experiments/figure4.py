@@ -57,7 +57,9 @@ TRACKS = ("figure_eight", "oval", "winding")
 SPEEDS = (15.0, 25.0, 35.0)
 THRESHOLDS = (1.5, 3.0)
 EVAL_SEED = 1000
-SELECTORS = frozenset({"seeds", "learners"})  # options that only choose the sweep's runs
+CHATTER_SKIP = 100  # [steps] the first 10 s of an evaluation trial correct its start offset
+# options that only choose the sweep's runs
+SELECTORS = frozenset({"seeds", "first_seed", "learners"})
 
 
 # ---- learners: a factory per curve ---------------------------------------------------------
@@ -214,23 +216,27 @@ def evaluate_trials(args, agent, cells) -> dict[str, list[dict]]:
     """args.eval_trials fixed-seed trials per cell (the same start offsets for every agent and
     seed): reward and whether it left the road, per trial. The agent is not changed here; a
     learner must be in evaluate mode (greedy, no learning)."""
-    from ibrl_controller.training import run_trial
+    from ibrl_controller.training import run_trial, steering_chatter
 
     out = {}
     for track, speed in cells:
         sim = _sim(args, track, speed, EVAL_SEED)
-        summaries = [run_trial(sim, agent, track, speed) for _ in range(args.eval_trials)]
-        out[f"{track}@{speed:g}"] = [
-            dict(reward=s.total_reward, off_road=s.termination_reason == "off_road")
-            for s in summaries
-        ]
+        rows = []
+        for _ in range(args.eval_trials):
+            steering: list[float] = []
+            s = run_trial(sim, agent, track, speed, steering)
+            rows.append(dict(reward=s.total_reward, off_road=s.termination_reason == "off_road",
+                             chatter=steering_chatter(steering[CHATTER_SKIP:])))  # fmt: skip
+        out[f"{track}@{speed:g}"] = rows
     return out
 
 
-def evaluate_greedy(args, agent, cells) -> dict[str, float]:
-    """Mean reward per cell over args.eval_trials fixed-seed trials, no learning."""
+def evaluate_greedy(args, agent, cells) -> tuple[dict[str, float], float]:
+    """Mean reward per cell over args.eval_trials fixed-seed trials, no learning, and the
+    steering chatter [rad] over all of them."""
     trials = evaluate_trials(args, agent, cells)
-    return {key: float(np.mean([t["reward"] for t in ts])) for key, ts in trials.items()}
+    chatter = float(np.mean([t["chatter"] for ts in trials.values() for t in ts]))
+    return {key: float(np.mean([t["reward"] for t in ts])) for key, ts in trials.items()}, chatter
 
 
 def _handcoded():
@@ -249,16 +255,21 @@ def run_one(name: str, seed: int, args: argparse.Namespace, checkpoint=None) -> 
     learner, rows, wall = run.learner, run.rows, run.wall
     cfg = learner.core.cfg
     cfg.mode = "evaluate"  # greedy policy, no learning, no memory change
-    final = evaluate_greedy(args, learner.core, _cells(args))
+    final, chatter = evaluate_greedy(args, learner.core, _cells(args))
     return dict(
         name=name,
         seed=seed,
         trials=rows,
         final=final,
+        chatter=chatter,
         wall=wall,
         instances=learner.count(),
         planner=learner.stats(),
     )
+
+
+def seed_range(args) -> range:
+    return range(args.first_seed, args.first_seed + args.seeds)
 
 
 def _cells(args) -> list[tuple[str, float]]:
@@ -298,8 +309,9 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
     """The markdown table and a summary dict."""
     cells = _cells(args)
     ref_by_seed = {r["seed"]: r for r in results if r["name"] == "handcoded"}
-    hc_final = evaluate_greedy(args, _handcoded(), cells)
-    lines, summary = [], {"handcoded_final": hc_final, "learners": {}}
+    hc_final, hc_chatter = evaluate_greedy(args, _handcoded(), cells)
+    lines, summary = [], {"handcoded_final": hc_final, "handcoded_chatter": hc_chatter,
+                          "learners": {}}  # fmt: skip
     for name in [n for n in args.learners]:
         runs = sorted((r for r in results if r["name"] == name), key=lambda r: r["seed"])
         lines += [
@@ -343,6 +355,8 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
             )
         all_final = np.mean([np.mean(list(r["final"].values())) for r in runs])
         hc_all = float(np.mean(list(hc_final.values())))
+        seed_ratio = [float(np.mean(list(r["final"].values())) / hc_all) for r in runs]
+        chatter = [r.get("chatter", math.nan) * 1e3 for r in runs]
         window = len(cells)
         ttt_all = {thr: [] for thr in THRESHOLDS}
         for r in runs:
@@ -365,6 +379,11 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
             f"whose cost is within the threshold of the hand-coded cost on the same trial; "
             f"**all**: the first trial at which the cost of the last {window} trials (one "
             "schedule cycle) is within it. Training trials include exploration. "
+            f"Greedy cost over all cells / hand-coded, per seed: "
+            f"{[round(x, 2) for x in seed_ratio]} ({_mean_band(seed_ratio)}). Steering chatter "
+            f"(RMS step-to-step change after the first {CHATTER_SKIP // 10} s of each evaluation "
+            f"trial), per seed: {[round(x, 2) for x in chatter]} mrad (hand-coded: "
+            f"{hc_chatter * 1e3:.2f} mrad). "
             f"Off-road trials per seed: {off}; last off-road trial per seed: {last_off}. "
             f"Instances at the end: {[r['instances'] for r in runs]}. "
             f"Wall time per seed: {[round(r['wall']) for r in runs]} s; CPU time per training "
@@ -382,12 +401,20 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
         info.update(
             final_mean=all_final,
             ratio=all_final / hc_all,
+            ratio_per_seed=seed_ratio,
+            chatter_mrad=chatter,
             off_road=off,
             last_off_road=last_off,
             trials_to_all={str(k): v for k, v in ttt_all.items()},
         )
         summary["learners"][name] = info
     return "\n".join(lines), summary
+
+
+def _mean_band(values: list[float]) -> str:
+    """'mean ± 95 % t-interval half-width' over seeds."""
+    mean, low, _ = _band(np.asarray(values, dtype=float)[:, None])
+    return f"{mean[0]:.3g}" if len(values) < 2 else f"{mean[0]:.3g} ± {mean[0] - low[0]:.2g}"
 
 
 def _cpu_per_trial(run: dict) -> float:
@@ -462,7 +489,9 @@ def plot(results: list[dict], args, path: Path) -> None:
 # ---- main ----------------------------------------------------------------------------------
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    p.add_argument("--seeds", type=int, default=3, help="number of seeds (0..n-1)")
+    p.add_argument("--seeds", type=int, default=3, help="number of seeds")
+    p.add_argument("--first-seed", type=int, default=0,
+                   help="seeds first..first+n-1 (held-out seeds: a range no setting was chosen on)")
     p.add_argument("--trials", type=int, default=120, help="training trials per seed")
     p.add_argument("--trial-time", type=float, default=60.0, help="[s] per trial")
     p.add_argument("--tracks", nargs="+", default=list(TRACKS))
@@ -500,6 +529,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         args.seeds, args.trials, args.trial_time = 2, 4, 8.0
         args.tracks, args.speeds, args.eval_trials = ["oval", "winding"], [25.0], 1
     args.stem = f"figure4_{args.dynamics}"  # output file names
+    if args.first_seed < 0:
+        p.error("--first-seed must be >= 0")
     if args.seeds < 1 or args.trials < 1 or args.workers < 1 or args.eval_trials < 1:
         p.error("--seeds, --trials, --workers and --eval-trials must be >= 1")
     return args
@@ -543,7 +574,7 @@ def main(argv=None) -> int:
     # the longest runs (planning) first, so the last ones to finish are short
     order = sorted(args.learners, key=lambda n: n == "model_free")
     runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args), args.checkpoint_every,
-                       SELECTORS) for name in [*order, "handcoded"] for s in range(args.seeds)]
+                       SELECTORS) for name in [*order, "handcoded"] for s in seed_range(args)]
     with runner.session(opts):
         sweep = runner.run_sweep("figure4", runs, out / f"{args.stem}_runs", opts)
     results = sweep.values

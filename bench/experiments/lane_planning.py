@@ -53,26 +53,12 @@ def build(seed: int, backups: int, args):
     return ctl, core, ctl.planner
 
 
-def smoothness(steering: list[float]) -> float:
-    """RMS step-to-step change of the steering command [rad]."""
-    d = np.diff(np.asarray(steering))
-    return float(np.sqrt(np.mean(d**2))) if len(d) else 0.0
-
-
 def drive(sim, agent, track: str, speed: float):
     """One trial; returns (summary, steering commands)."""
-    obs = sim.reset(track=track, speed=speed)
-    agent.begin_trial()
-    reward, steer = 0.0, []
-    while True:
-        st, acc = agent.step(obs, reward)
-        steer.append(st)
-        res = sim.step(st, acc)
-        obs, reward = res.observation, res.reward
-        if res.terminal:
-            trunc = res.summary.termination_reason == "timeout"
-            agent.step(obs, reward, terminal=True, truncated=trunc)
-            return res.summary, steer
+    from ibrl_controller.training import run_trial
+
+    steering: list[float] = []
+    return run_trial(sim, agent, track, speed, steering), steering
 
 
 @dataclass
@@ -106,6 +92,7 @@ def one_run(seed: int, backups: int, args, checkpoint=None) -> dict:
     checkpoint.every trials), then evaluate the greedy policy."""
     from highway_sim.simulator import SimConfig, Simulator
     from ibrl_controller.learner.metric import Metric
+    from ibrl_controller.training import run_trial, steering_chatter
 
     cfg = SimConfig(max_trial_time=args.trial_time)
     run = checkpoint.load() if checkpoint is not None else None
@@ -117,9 +104,9 @@ def one_run(seed: int, backups: int, args, checkpoint=None) -> dict:
     while len(run.rows) < args.trials:
         i = len(run.rows)
         c0 = time.process_time()
-        s, _ = drive(run.sim, run.agent, args.track, args.speed)
+        s = run_trial(run.sim, run.agent, args.track, args.speed)
         cpu = time.process_time() - c0
-        h, _ = drive(run.ref_sim, hc, args.track, args.speed)
+        h = run_trial(run.ref_sim, hc, args.track, args.speed)
         run.cpu += time.process_time() - c0
         run.rows.append(dict(trial=i, reward=s.total_reward, handcoded=h.total_reward,
                              off_road=s.termination_reason == "off_road", steps=s.steps,
@@ -136,8 +123,8 @@ def one_run(seed: int, backups: int, args, checkpoint=None) -> dict:
         h, hsteer = drive(hs, hc, args.track, args.speed)
         ev.append(dict(reward=s.total_reward, handcoded=h.total_reward,
                        completed=s.termination_reason == "timeout",
-                       smooth=smoothness(steer[100:]),
-                       smooth_handcoded=smoothness(hsteer[100:])))  # fmt: skip
+                       smooth=steering_chatter(steer[100:]),
+                       smooth_handcoded=steering_chatter(hsteer[100:])))  # fmt: skip
     q = core.learner.q
     vals = q.memory.q[:, q.memory.alive_ids()]
     out = dict(seed=seed, backups=backups, trials=rows, eval=ev, train_cpu=train_cpu,

@@ -13,6 +13,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
+
 from highway_sim.schedule import TrialSchedule
 from highway_sim.simulator import Simulator, TrialSummary
 from ibrl_controller.controller import ControllerCore
@@ -26,13 +28,18 @@ class TrialRecord:
     steps_per_second: float
 
 
-def run_trial(sim: Simulator, controller, track: str, speed: float) -> TrialSummary:
-    """One trial of `controller` (anything with begin_trial/step) on `sim`."""
+def run_trial(
+    sim: Simulator, controller, track: str, speed: float, steering_log: list | None = None
+) -> TrialSummary:
+    """One trial of `controller` (anything with begin_trial/step) on `sim`; each steering
+    command is appended to `steering_log` when one is given."""
     obs = sim.reset(track=track, speed=speed)
     controller.begin_trial()
     reward = 0.0
     while True:
         steering, acceleration = controller.step(obs, reward)
+        if steering_log is not None:
+            steering_log.append(steering)
         result = sim.step(steering, acceleration)
         obs, reward = result.observation, result.reward
         if result.terminal:
@@ -62,3 +69,9 @@ def train(
         if on_trial is not None:
             on_trial(i, rec)
     return records
+
+
+def steering_chatter(steering: list[float]) -> float:
+    """RMS step-to-step change of the steering command [rad] (smoothness beside cost)."""
+    d = np.diff(np.asarray(steering, dtype=float))
+    return float(np.sqrt(np.mean(d**2))) if len(d) else 0.0
