@@ -66,3 +66,17 @@ def test_the_lane_rate_dbn_is_one_exact_model_of_the_simple_car_at_every_speed()
     # [m], [m/s]: the misses are the steps that cross a change of curvature (the feed-forward
     # holds the curvature under the car for the whole step)
     assert np.all(median < [1e-3, 0.01]) and np.all(p95 < [5e-3, 0.06])
+
+
+@pytest.mark.parametrize("name", ["xi_gain", "rate_pd"])
+def test_the_no_learning_control_laws_drive_every_track(name):
+    from ibrl_controller.evaluation import control_laws
+    from ibrl_controller.training import run_trial
+
+    law = control_laws()[name]
+    for track, speed in (("figure_eight", 15.0), ("winding", 35.0)):
+        sim = Simulator(SimConfig(track=track, speed=speed, seed=5, max_trial_time=20.0))
+        steering: list[float] = []
+        summary = run_trial(sim, law, track, speed, steering)
+        assert summary.termination_reason == "timeout"  # completed, not off the road
+        assert max(abs(s) for s in steering) <= law.core.cfg.max_steering

@@ -408,7 +408,23 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
             trials_to_all={str(k): v for k, v in ttt_all.items()},
         )
         summary["learners"][name] = info
+    lines += _control_rows(args, cells, hc_final, summary)
     return "\n".join(lines), summary
+
+
+def _control_rows(args, cells, hc_final: dict[str, float], summary: dict) -> list[str]:
+    """The no-learning control rows (ibrl_controller.evaluation.control_laws) on the same
+    evaluation trials: what a simple law gets without learning."""
+    from ibrl_controller.evaluation import control_laws
+
+    hc_all = float(np.mean(list(hc_final.values())))
+    rows = []
+    for name, law in control_laws().items():
+        final, chatter = evaluate_greedy(args, law, cells)
+        ratio = float(np.mean(list(final.values()))) / hc_all
+        summary.setdefault("controls", {})[name] = dict(final=final, ratio=ratio, chatter=chatter)
+        rows.append(f"`{name}` {ratio:.3g}x, chatter {chatter * 1e3:.2f} mrad")
+    return [f"No-learning controls, same evaluation trials, all cells: {'; '.join(rows)}.", ""]
 
 
 def _mean_band(values: list[float]) -> str:

@@ -14,6 +14,7 @@ import numpy as np
 
 from highway_sim.handcoded import HandcodedController
 from highway_sim.simulator import SimConfig, Simulator
+from ibrl_controller.controller import ControllerConfig, ControllerCore
 from ibrl_controller.training import run_trial
 
 
@@ -28,6 +29,43 @@ class HandcodedAgent:
 
     def step(self, obs, reward=0.0, terminal=False, truncated=False):
         return (0.0, 0.0) if terminal else self.controller.command(obs)
+
+
+class FixedLawAgent:
+    """A no-learning control row: a fixed law of the controller's state features, in its action
+    units (so through its feed-forward and action conversion), with the interface of
+    ControllerCore. It tells how much of a learner's number a simple law already explains."""
+
+    def __init__(self, config, law):
+        self.core = ControllerCore(config)
+        self.law = law  # state features -> action (clipped to the action box)
+
+    def begin_trial(self) -> None:
+        pass
+
+    def step(self, obs, reward=0.0, terminal=False, truncated=False):
+        if terminal:
+            return self.core.safe_command()
+        lo, hi = self.core.action_box()
+        action = np.clip(self.law(self.core.features(obs)), lo, hi)
+        return self.core.command_from_action(obs, action)
+
+
+def control_laws() -> dict[str, FixedLawAgent]:
+    """The no-learning control rows of the lane results, by name. `xi_gain`: the feed-forward
+    plus clip(-0.05 xi, +-0.05 rad) on the look-ahead point xi = y + 7 m sin(e) (the engineered
+    state's law); `rate_pd`: on the lane_rate state, the lateral acceleration
+    -(0.49 y + 1.4 dy/dt), critically damped at 0.7 rad/s, untuned (one choice, not searched)."""
+    xi = ControllerConfig(features=("lookahead_offset",))
+    rate = ControllerConfig(
+        features=("lateral_offset", "offset_rate"),
+        steering_action="lateral_acceleration",
+        lateral_acceleration_range=8.0,
+    )
+    return {
+        "xi_gain": FixedLawAgent(xi, lambda s: -0.05 * s),
+        "rate_pd": FixedLawAgent(rate, lambda s: np.array([-(0.49 * s[0] + 1.4 * s[1])])),
+    }
 
 
 @dataclass
