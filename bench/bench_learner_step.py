@@ -29,7 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "ibrl_contr
 import numpy as np
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
-from ibrl_controller.learner.policy import BeamSearch, Candidates
+from ibrl_controller.learner.argsup import BeamSearch, Candidates
 
 STATE_DIM = 4
 CLOCK = time.perf_counter  # --cpu-time: time.thread_time (robust on a shared, busy machine)

@@ -97,8 +97,8 @@ if ! stamp_ok numba "$jit_hash"; then
       \( -name '*.nbi' -o -name '*.nbc' \) -delete 2>/dev/null || true
   done
   say "compiling the learner's numba kernels (first time: about 30-75 s)"
-  (source "$ROOT/scripts/env.sh" >/dev/null 2>&1 && python -m ibrl_controller.learner.warmup) \
-    || die "compiling the learner kernels failed (python -m ibrl_controller.learner.warmup)"
+  (source "$ROOT/scripts/env.sh" >/dev/null 2>&1 && python -m ibrl_controller.learner.compile_cache) \
+    || die "compiling the learner kernels failed (python -m ibrl_controller.learner.compile_cache)"
   echo "$jit_hash" > "$STAMPS/numba"
 fi
 say "ready: source scripts/env.sh to use the workspace"

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
+from ibrl_controller.learner.argsup import _BeamEvaluator
 from ibrl_controller.learner.kernel import grad_sigma, regress
-from ibrl_controller.learner.policy import _BeamEvaluator
 
 
 def make(cfg=None, state_dim=2, **kw):

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
-from ibrl_controller.learner.averaging import _mark_dirty
+from ibrl_controller.learner.argsup import _finish_at_kernel, _prune_k
 from ibrl_controller.learner.kdtree import KDTree, TreeBuild, kth_smallest, select
 from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish
-from ibrl_controller.learner.policy import _finish_at_kernel, _prune_k
+from ibrl_controller.learner.size_bound import _mark_dirty
 
 
 def filled(n=400, state_dim=2, action_low=(-1.0,), action_high=(1.0,), seed=0, **kw):

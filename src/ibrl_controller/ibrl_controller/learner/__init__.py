@@ -9,11 +9,11 @@ Public API:
     save_learner, load_learner, CheckpointError
 """
 
+from .agent import IBRLLearner, LearnerStats
 from .checkpoint import CheckpointError, load_learner, save_learner
 from .config import ConfigError, LearnerConfig
 from .gym_agent import IBRLAgent
-from .ibrl import IBRLLearner, LearnerStats
-from .qfunction import InstanceView, QFunction
+from .q_function import InstanceView, QFunction
 from .schedules import Schedule
 
 __all__ = [

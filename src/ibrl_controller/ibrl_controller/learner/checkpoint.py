@@ -22,7 +22,7 @@ import numpy as np
 from .config import ConfigError, LearnerConfig
 
 if TYPE_CHECKING:
-    from .ibrl import IBRLLearner
+    from .agent import IBRLLearner
 
 FORMAT = "ibrl-learner"
 FORMAT_VERSION = 1
@@ -147,7 +147,7 @@ def _json_default(o):
 
 
 def load_learner(path: str | Path) -> IBRLLearner:
-    from .ibrl import IBRLLearner, _Previous
+    from .agent import IBRLLearner, _Previous
 
     path = Path(path)
 

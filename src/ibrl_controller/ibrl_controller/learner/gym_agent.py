@@ -10,8 +10,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from .agent import IBRLLearner
 from .config import LearnerConfig
-from .ibrl import IBRLLearner
 
 
 class IBRLAgent:

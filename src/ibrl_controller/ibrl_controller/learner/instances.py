@@ -4,7 +4,7 @@ Preallocated numpy arrays indexed by *slot*; the capacity grows by doubling up t
 ``max_capacity``. Removed instances free their slot (reused later). ``z`` caches the whitened
 coordinates L . scale(x) that the kd-tree indexes. ``q`` holds one row per value table (two for
 the double estimator, on the same instances). The score/dirty arrays are the averaging
-bookkeeping of Section 1.3 (see averaging.py).
+bookkeeping of Section 1.3 (see size_bound.py).
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ class InstanceMemory:
         self.count = 0
         self.next_birth = 0
         # slot of each of the last _RECENT births (birth % _RECENT): "what was added since
-        # birth b" without a scan (the agent's cached neighbour sets, policy.py refresh)
+        # birth b" without a scan (the agent's cached neighbour sets, argsup.py refresh)
         self.recent = np.full(_RECENT, -1, np.int64)
         self.recent_from = 0  # births before this are not in the ring (e.g. after a load)
 

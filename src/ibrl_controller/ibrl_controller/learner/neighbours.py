@@ -137,7 +137,7 @@ def _grown(a: np.ndarray, n: int) -> np.ndarray:
 class NeighbourIndex:
     """kd-tree snapshot + brute-force pending list + tombstones; exact k-NN within a radius.
 
-    The tree indexes z (neighbour queries). Candidate queries (policy.py) measure distances in
+    The tree indexes z (neighbour queries). Candidate queries (argsup.py) measure distances in
     y = z @ projection: when the action directions of z are its last axes (a diagonal Sigma)
     y-distances are z-distances over the leading state coordinates and the same tree answers
     them; otherwise a second tree indexes y. When ``rebuild_every`` insertions or tombstones

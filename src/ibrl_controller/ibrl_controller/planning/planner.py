@@ -18,7 +18,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..learner.qfunction import ABSURD
+from ..learner.q_function import ABSURD
 from .budget import Budget, BudgetConfig
 from .dbn import DBNModel
 from .kernel_sweep import OUTCOMES, KernelSweep

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ibrl_controller.learner.qfunction import return_range
+from ibrl_controller.learner.q_function import return_range
 
 
 def target_bounds(model, gamma: float) -> tuple[float, float]:

@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .argsup import Candidates
 from .config import LearnerConfig
-from .policy import Candidates
-from .qfunction import QFunction, check_array, check_scalar
+from .q_function import QFunction, check_array, check_scalar
 from .relevance import Relevance
 from .schedules import Schedule
 
@@ -39,7 +39,7 @@ class _Previous:
     ids: np.ndarray
     d2: np.ndarray
     structure_version: int
-    cand: Candidates | None = None  # the beam's candidates at s (exact refresh, policy.py)
+    cand: Candidates | None = None  # the beam's candidates at s (exact refresh, argsup.py)
 
 
 @dataclass

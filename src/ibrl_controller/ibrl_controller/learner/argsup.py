@@ -26,7 +26,7 @@ from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
 from .kernel import table_value
 
 if TYPE_CHECKING:
-    from .qfunction import QFunction
+    from .q_function import QFunction
 
 
 @dataclass

@@ -26,7 +26,7 @@ from ._jit import njit
 from .kernel import regress, table_value
 
 if TYPE_CHECKING:
-    from .qfunction import QFunction
+    from .q_function import QFunction
 
 
 class SizeBound:

@@ -14,13 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
-from .averaging import SizeBound
 from .config import LearnerConfig
 from .instances import InstanceMemory
 from .kernel import regress, table_value
 from .metric import InputScaler, Metric
 from .neighbours import make_index
 from .schedules import per_instance_alpha
+from .size_bound import SizeBound
 
 # listener(kind, slots, delta): kind in {"update", "add", "remove", "reindex"}; delta is the
 # (n_tables, len(slots)) value change for "update", else None.
@@ -102,7 +102,7 @@ class QFunction:
         state_low=None,
         state_high=None,
     ) -> None:
-        from .policy import BeamSearch  # policy depends on this module
+        from .argsup import BeamSearch  # policy depends on this module
 
         self.cfg = cfg
         self.action_low = check_array("action_low", action_low, (len(np.atleast_1d(action_low)),))
@@ -461,7 +461,7 @@ class QFunction:
 
     def _projection(self) -> np.ndarray:
         """Orthonormal basis (d, d - action_dim) of the complement of the action columns of L:
-        y = z @ P does not depend on the action (candidate search, policy.py)."""
+        y = z @ P does not depend on the action (candidate search, argsup.py)."""
         u, _, _ = np.linalg.svd(self.metric.L[:, self.state_dim :], full_matrices=True)
         return u[:, self.action_dim :]
 

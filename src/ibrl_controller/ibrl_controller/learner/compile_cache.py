@@ -1,6 +1,6 @@
 """Compile (and cache on disk) every numba kernel of the learner once, e.g. after install:
 
-    python -m ibrl_controller.learner.warmup
+    python -m ibrl_controller.learner.compile_cache
 
 A process that finds the kernels in numba's cache starts its first control step in about a
 second; without the cache the first step compiles them (tens of seconds on a busy machine).
@@ -19,7 +19,7 @@ import numpy as np
 
 def warm_up() -> float:
     """Run every kernel once; returns the seconds it took."""
-    from .ibrl import IBRLLearner
+    from .agent import IBRLLearner
 
     t0 = time.perf_counter()
     cfg = {"max_instances": 200, "rebuild_every": 16, "tau_d": 0.05}
