@@ -42,6 +42,11 @@ class _Previous:
     cand: Candidates | None = None  # the beam's candidates at s (exact refresh, argsup.py)
 
 
+# the LearnerStats counters a checkpoint keeps
+_SAVED_STATS = ("steps", "episodes", "updates", "stored", "explored", "last_td_error",
+                "mean_abs_td_error")  # fmt: skip
+
+
 @dataclass
 class LearnerStats:
     steps: int = 0
@@ -287,6 +292,49 @@ class IBRLLearner:
         }
 
     # ------------------------------------------------------------------ persistence
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        """The agent's own state beyond its Q-function (checkpoint.py): counters, random
+        generator, the previous step (step 8's bootstrap) and the eligibility traces."""
+        prev = self._prev
+        return {
+            "t": self.t,
+            "episode": self.episode,
+            "rng": self.rng.bit_generator.state,
+            "rng_kind": type(self.rng.bit_generator).__name__,
+            "prev_table": None if prev is None else prev.table,
+            "prev_x": None if prev is None else prev.x,
+            "prev_action": self._prev_action,
+            "trace_ids": self._trace_ids,
+            "trace_w": self._trace_w,
+            "trace_birth": self._trace_birth,
+            "stats": {k: getattr(self.stats, k) for k in _SAVED_STATS},
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of state_dict; the previous step's neighbours are recomputed on the next
+        step (its structure version -1 never matches). A trace shape that does not match this
+        configuration raises ValueError."""
+        for name in ("trace_ids", "trace_w", "trace_birth"):
+            arr = np.asarray(state[name])
+            if arr.shape != getattr(self, f"_{name}").shape:
+                raise ValueError(f"agent/{name}: shape {arr.shape} does not match the config")
+        self.t, self.episode = int(state["t"]), int(state["episode"])
+        bit_generator = getattr(np.random, state["rng_kind"])()
+        bit_generator.state = state["rng"]
+        self.rng = np.random.Generator(bit_generator)
+        for k, v in state["stats"].items():
+            setattr(self.stats, k, v)
+        x = state["prev_x"]
+        self._prev = None if x is None else _Previous(
+            np.asarray(x), state["prev_table"], np.zeros(0, np.int64), np.zeros(0), -1
+        )
+        a = state["prev_action"]
+        self._prev_action = None if a is None else np.asarray(a)
+        self._trace_ids = np.array(state["trace_ids"], dtype=np.int64)
+        self._trace_w = np.array(state["trace_w"], dtype=float)
+        self._trace_birth = np.array(state["trace_birth"], dtype=np.int64)
+
     def save(self, path: str | Path) -> None:
         from .checkpoint import save_learner
 

@@ -64,8 +64,13 @@ def save_learner(agent: IBRLLearner, path: str | Path) -> None:
     _flatten("metric", q.metric.state_dict(), arrays, values)
     _flatten("size_bound", q.size_bound.state_dict(), arrays, values)
     _flatten("relevance", agent.relevance.state_dict(), arrays, values)
-    prev = agent._prev
-    st = agent.stats
+    agent_state = agent.state_dict()  # its arrays go into the archive, the rest into meta
+    agent_state["has_prev"] = agent_state["prev_x"] is not None
+    agent_state["has_prev_action"] = agent_state["prev_action"] is not None
+    for name in ("prev_x", "prev_action", "trace_ids", "trace_w", "trace_birth"):
+        value = agent_state.pop(name)
+        if value is not None:
+            arrays[f"agent/{name}"] = value
     meta = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -76,43 +81,10 @@ def save_learner(agent: IBRLLearner, path: str | Path) -> None:
             "action_high": q.action_high.tolist(),
             "scaling_mode": q.scaler.mode,
         },
-        "agent": {
-            "t": agent.t,
-            "episode": agent.episode,
-            "rng": agent.rng.bit_generator.state,
-            "rng_kind": type(agent.rng.bit_generator).__name__,
-            "prev_table": None if prev is None else prev.table,
-            "has_prev": prev is not None,
-            "has_prev_action": agent._prev_action is not None,
-            "stats": {
-                k: getattr(st, k)
-                for k in (
-                    "steps",
-                    "episodes",
-                    "updates",
-                    "stored",
-                    "explored",
-                    "last_td_error",
-                    "mean_abs_td_error",
-                )
-            },
-        },
-        "q": {
-            "stamp": q.stamp,
-            "alpha": q.alpha,
-            "value_version": q.value_version,
-            "structure_version": q.structure_version,
-            "backup_parity": q._backup_parity,
-        },
+        "agent": agent_state,
+        "q": q.counters_state(),
         "values": values,
     }
-    if prev is not None:
-        arrays["agent/prev_x"] = prev.x
-    if agent._prev_action is not None:
-        arrays["agent/prev_action"] = agent._prev_action
-    arrays["agent/trace_ids"] = agent._trace_ids
-    arrays["agent/trace_w"] = agent._trace_w
-    arrays["agent/trace_birth"] = agent._trace_birth
     arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
 
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -147,7 +119,7 @@ def _json_default(o):
 
 
 def load_learner(path: str | Path) -> IBRLLearner:
-    from .agent import IBRLLearner, _Previous
+    from .agent import IBRLLearner
 
     path = Path(path)
 
@@ -186,8 +158,7 @@ def load_learner(path: str | Path) -> IBRLLearner:
         q.memory.load_state_dict(_collect("memory", arrays, values))
         q.scaler.load_state_dict(_collect("scaler", arrays, values))
         q.metric.load_state_dict(_collect("metric", arrays, values))
-        # the candidate projection follows the loaded Sigma (it was the initial one's)
-        q.index.set_projection(q._projection(), q._state_block())
+        q.refresh_projection()  # the loaded Sigma's, not the initial one's
         q.index.load_state_dict(_collect("index", arrays, values))
         q.size_bound.load_state_dict(_collect("size_bound", arrays, values))
         problem = q.value_problem()
@@ -196,29 +167,13 @@ def load_learner(path: str | Path) -> IBRLLearner:
         relevance = _collect("relevance", arrays, values)
         if relevance:  # (absent from checkpoints written before relevance.py)
             agent.relevance.load_state_dict(relevance)
-        qm = meta["q"]
-        q.stamp, q.alpha = int(qm["stamp"]), float(qm["alpha"])
-        q.value_version, q.structure_version = (
-            int(qm["value_version"]),
-            int(qm["structure_version"]) + 1,
-        )  # cached neighbour sets are recomputed (exactly)
-        q._backup_parity = int(qm["backup_parity"])
-        agent.t, agent.episode = int(ag["t"]), int(ag["episode"])
-        bg = getattr(np.random, ag["rng_kind"])()
-        bg.state = ag["rng"]
-        agent.rng = np.random.Generator(bg)
-        for k, v in ag["stats"].items():
-            setattr(agent.stats, k, v)
-        if ag["has_prev"]:
-            x = arrays["agent/prev_x"]
-            agent._prev = _Previous(x, ag["prev_table"], np.zeros(0, np.int64), np.zeros(0), -1)
-        if ag["has_prev_action"]:
-            agent._prev_action = arrays["agent/prev_action"]
-        for name in ("trace_ids", "trace_w", "trace_birth"):
-            arr = arrays[f"agent/{name}"]
-            if arr.shape != getattr(agent, f"_{name}").shape:
-                raise ValueError(f"agent/{name}: shape {arr.shape} does not match the config")
-            setattr(agent, f"_{name}", arr.copy())
+        q.load_counters_state(meta["q"])
+        agent.load_state_dict({
+            **ag,
+            "prev_x": arrays["agent/prev_x"] if ag["has_prev"] else None,
+            "prev_action": arrays["agent/prev_action"] if ag["has_prev_action"] else None,
+            **{n: arrays[f"agent/{n}"] for n in ("trace_ids", "trace_w", "trace_birth")},
+        })
         q.check_consistency()
     except CheckpointError:
         raise

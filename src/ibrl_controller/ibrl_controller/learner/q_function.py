@@ -459,6 +459,28 @@ class QFunction:
         self.structure_version += 1
         self._notify("remove", slots)
 
+    def counters_state(self) -> dict:
+        """The Q-function's counters (checkpoint.py): LRU stamp, step size, versions and the
+        double estimator's alternation."""
+        return {
+            "stamp": self.stamp,
+            "alpha": self.alpha,
+            "value_version": self.value_version,
+            "structure_version": self.structure_version,
+            "backup_parity": self._backup_parity,
+        }
+
+    def load_counters_state(self, state: dict) -> None:
+        self.stamp, self.alpha = int(state["stamp"]), float(state["alpha"])
+        self.value_version = int(state["value_version"])
+        # one past the saved version: cached neighbour sets are recomputed (exactly)
+        self.structure_version = int(state["structure_version"]) + 1
+        self._backup_parity = int(state["backup_parity"])
+
+    def refresh_projection(self) -> None:
+        """The candidate index's projection follows the current Sigma (after loading one)."""
+        self.index.set_projection(self._projection(), self._state_block())
+
     def _projection(self) -> np.ndarray:
         """Orthonormal basis (d, d - action_dim) of the complement of the action columns of L:
         y = z @ P does not depend on the action (candidate search, argsup.py)."""
