@@ -6,7 +6,8 @@
 Read from the code, so the document stays true (test/test_controller_params_doc.py checks):
   highway_sim_node      SimConfig fields (their metadata) + sim_node.NODE_PARAMETERS
   ibrl_controller_node  ControllerConfig fields + controller.NODE_PARAMETERS +
-                        learner.* = LearnerConfig fields (the comment on each field's line)
+                        learner.* = LearnerConfig fields (the comment on each field's line),
+                        supervisor.* = SupervisorConfig fields
   recorder_node         config/recorder.yaml (its comments)
   planner_node          config/planner.yaml (its comments), when present
 A unit is the leading "[...]" of a description; '-' when it has none.
@@ -112,6 +113,7 @@ def render() -> str:
     from ibrl_controller.controller import NODE_PARAMETERS as CONTROLLER_NODE
     from ibrl_controller.controller import ControllerConfig
     from ibrl_controller.learner import LearnerConfig
+    from ibrl_controller.supervisor import SupervisorConfig
 
     parts = [
         "# Parameters",
@@ -139,7 +141,7 @@ def render() -> str:
         "The controller (`ibrl_controller.controller.ControllerConfig`, file "
         "`config/ibrl_controller.yaml`; `ibrl train` reads the same file):",
         "",
-        table(dataclass_rows(ControllerConfig, exclude=("learner",))),
+        table(dataclass_rows(ControllerConfig, exclude=("learner", "supervisor"))),
         "",
         "The node's own (`ibrl_controller.controller.NODE_PARAMETERS`):",
         "",
@@ -150,6 +152,11 @@ def render() -> str:
         "Distances are in kernel units (D² = (x−y)ᵀ Σ (x−y) on scaled inputs):",
         "",
         table(dataclass_rows(LearnerConfig, prefix="learner.")),
+        "",
+        "The safety supervisor, as `supervisor.<name>` "
+        "(`ibrl_controller.supervisor.SupervisorConfig`; off by default):",
+        "",
+        table(dataclass_rows(SupervisorConfig, prefix="supervisor.")),
     ]
     for node, file in (("recorder_node", "recorder.yaml"), ("planner_node", "planner.yaml")):
         path = REPO / "config" / file

@@ -36,6 +36,7 @@ import numpy as np
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.config import ConfigError
+from ibrl_controller.supervisor import Decision, SafetySupervisor, SupervisorConfig
 
 # The default state: one look-ahead feature, sign(xi) sqrt|xi| with xi = y + 7 m sin(e); chosen
 # by the experiments of docs/results.md (it learned fastest and got closest to hand-coded).
@@ -69,11 +70,14 @@ class ControllerConfig:
     seed: int = 0  # seeds the learner's random numbers (exploration, table choice)
     # a narrower kernel than the learner's own default (0.15): resolution near the centre
     learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(bandwidth=0.1))
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)  # off by default
 
     def __post_init__(self) -> None:
         self.features = tuple(self.features)
         if isinstance(self.learner, dict):
             self.learner = LearnerConfig.from_dict(self.learner)
+        if isinstance(self.supervisor, dict):
+            self.supervisor = SupervisorConfig(**self.supervisor)
         choices = {
             "mode": ("learn", "evaluate"),
             "steering_reference": ("none", "feedforward"),
@@ -138,6 +142,8 @@ class ControllerCore:
         self.last_state: np.ndarray | None = None
         self.last_action: np.ndarray | None = None
         self.last_command = (0.0, 0.0)
+        self.supervisor = SafetySupervisor(config.supervisor) if config.supervisor.enabled else None
+        self.last_decision: Decision | None = None  # the supervisor's, this step
         self.lane_keeper = None
         if config.steering == "handcoded":
             from highway_sim.handcoded import HandcodedController
@@ -165,6 +171,8 @@ class ControllerCore:
     def begin_trial(self) -> None:
         self.learner.begin_episode()
         self.last_action = None
+        if self.supervisor is not None:
+            self.supervisor.begin_trial()
 
     def step(
         self, obs, reward: float = 0.0, terminal: bool = False, truncated: bool = False
@@ -187,6 +195,10 @@ class ControllerCore:
                 self.learner.step(state, reward, terminal=not truncated, truncated=truncated)
             self.last_action = None
             return self.safe_command()
+        if self.supervisor is not None:
+            self.last_decision = self.supervisor.decide(obs)
+            if self.last_decision.intervene:
+                return self._fallback_step(obs, state, reward, self.last_decision)
         if self.learning:
             action = self.learner.step(state, reward)
         else:
@@ -195,6 +207,38 @@ class ControllerCore:
         command = self.command_from_action(obs, action)
         self.last_command = command
         return command
+
+    def _fallback_step(self, obs, state, reward: float, decision: Decision) -> tuple[float, float]:
+        """The supervisor's fallback drives; the learner learns from its action (off-policy)
+        and from the take-over (the penalty on the reward of the step that led to it)."""
+        steering, acceleration = self.clamp(*self.supervisor.command(obs))  # what is executed
+        action = self.action_from_command(obs, steering, acceleration)
+        if self.learning:
+            penalty = self.cfg.supervisor.intervention_penalty if decision.takeover else 0.0
+            self.learner.step(state, reward + penalty, behaviour_action=action)
+        self.last_action = action
+        self.last_command = (steering, acceleration)
+        return self.last_command
+
+    def action_from_command(self, obs, steering: float, acceleration: float) -> np.ndarray:
+        """The learner's action for a command (the inverse of command_from_action), clipped
+        into the action box: how a fallback controller's step is stored."""
+        cfg = self.cfg
+        parts = []
+        if self.lane_keeper is None:
+            if cfg.steering_action == "lateral_acceleration":
+                feedforward = cfg.steering_reference == "feedforward"
+                kappa = self.feedforward_curvature(obs) if feedforward else 0.0
+                v2 = max(obs.speed, MIN_SPEED_FOR_LATERAL_ACCELERATION) ** 2
+                parts.append((math.sin(steering) / cfg.wheelbase - kappa) * v2)
+            elif cfg.steering_reference == "feedforward":
+                parts.append(steering - self.feedforward(obs))
+            else:
+                parts.append(steering)
+        if cfg.throttle == "learned":
+            parts.append(acceleration)
+        lo, hi = self.action_box()
+        return np.clip(np.array(parts, dtype=float), lo, hi)
 
     def command_from_action(self, obs, action: np.ndarray) -> tuple[float, float]:
         cfg = self.cfg
@@ -266,13 +310,20 @@ NODE_ONLY_KEYS = tuple(NODE_PARAMETERS)
 def controller_config_from_params(params: dict[str, Any]) -> ControllerConfig:
     """ControllerConfig from ROS-style parameters (`learner.<name>` keys for the learner);
     the node's own keys are ignored; an unknown key or bad value raises ValueError naming it."""
-    own, learner = {}, {}
+    own, learner, supervisor = {}, {}, {}
     for key, value in params.items():
         if key.startswith("learner."):
             learner[key[len("learner.") :]] = value
+        elif key.startswith("supervisor."):
+            supervisor[key[len("supervisor.") :]] = value
         elif key not in NODE_ONLY_KEYS:
             own[key] = value
     own["learner"] = LearnerConfig.from_dict(learner)
+    known = {f.name for f in fields(SupervisorConfig)}
+    unknown = sorted(set(supervisor) - known)
+    if unknown:
+        raise ValueError(f"unknown supervisor parameter(s): {', '.join(unknown)}")
+    own["supervisor"] = SupervisorConfig(**supervisor)
     return ControllerConfig.from_dict(own)
 
 

@@ -37,6 +37,7 @@ from highway_sim.step_sync import StepSynchronizer
 from ibrl_controller.controller import NODE_PARAMETERS, ControllerConfig, ControllerCore
 from ibrl_controller.features import TRACKING_FEATURES
 from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig
+from ibrl_controller.supervisor import SupervisorConfig
 from ibrl_msgs.msg import (
     LaneGeometry,
     LearnerStats,
@@ -65,17 +66,22 @@ class IBRLControllerNode(Node):
         super().__init__("ibrl_controller_node", **kwargs)
         for name, (default, doc) in NODE_PARAMETERS.items():
             self.declare_parameter(name, default, ros_convert.descriptor(doc))
-        declare_dataclass(self, ControllerConfig, exclude=("learner",))
+        nested = ("learner", "supervisor")
+        declare_dataclass(self, ControllerConfig, exclude=nested)
         # the learner settings of the controller's defaults (they differ from LearnerConfig's)
         declare_dataclass(self, ControllerConfig().learner, prefix="learner.")
+        declare_dataclass(self, SupervisorConfig, prefix="supervisor.")
         refuse_unknown_parameters(self)
-        config = read_dataclass(self, ControllerConfig, exclude=("learner",))
+        config = read_dataclass(self, ControllerConfig, exclude=nested)
         try:
             learner_params = read_dataclass(self, ControllerConfig().learner, "learner.")
             learner_config = LearnerConfig.from_dict(learner_params)
         except ValueError as exc:  # "gamma=2.0: ..." -> the parameter's name, learner.gamma
             raise ValueError(f"parameter learner.{exc}") from None
-        self.config = ControllerConfig.from_dict({**config, "learner": learner_config})
+        supervisor = SupervisorConfig(**read_dataclass(self, SupervisorConfig, "supervisor."))
+        self.config = ControllerConfig.from_dict(
+            {**config, "learner": learner_config, "supervisor": supervisor}
+        )
         self.node_params = {name: self.param(name) for name in NODE_PARAMETERS}
         check_node_params(self.node_params)  # read once: no parameter lookups per step
         self._waiting_for = [n for n in self.node_params["wait_for_nodes"] if n]

@@ -119,15 +119,29 @@ class IBRLLearner:
         self.stats.episodes = self.episode
 
     def step(
-        self, state, reward: float = 0.0, terminal: bool = False, truncated: bool = False
+        self,
+        state,
+        reward: float = 0.0,
+        terminal: bool = False,
+        truncated: bool = False,
+        behaviour_action=None,
     ) -> np.ndarray | None:
         """DoIBRLStep(s_t, r_{t-1}, t). ``reward`` is the reward of the previous action (ignored
         on an episode's first call). terminal: s_t ends the episode (target = r, no bootstrap);
         truncated: the episode is cut (time limit): bootstrap, then end. Both return None and
-        the next call starts a new episode. Raises ValueError, before any change, on bad input.
+        the next call starts a new episode. ``behaviour_action``: another controller acts at
+        s_t (a safety supervisor's fallback): that action, clipped into the action box, is the
+        one stored and returned, and the previous step's target bootstraps on the greedy
+        action (off-policy). Raises ValueError, before any change, on bad input.
         """
         state = check_array("state", state, (self.state_dim,)).reshape(self.state_dim)
         reward = check_scalar("reward", reward)
+        if behaviour_action is not None:
+            behaviour_action = np.clip(
+                check_array("behaviour_action", behaviour_action, (self.action_dim,)),
+                self.q.action_low,
+                self.q.action_high,
+            ).reshape(self.action_dim)
         q = self.q
         q.alpha = self.alpha
         q.stamp = self.t
@@ -141,15 +155,15 @@ class IBRLLearner:
             self._end_episode()
             return None
         table, other = self._pick_tables()
-        explore = self.rng.random() < self.epsilon and not truncated
+        explore = behaviour_action is None and self.rng.random() < self.epsilon and not truncated
         action, cand = self._policy(state, table, explore)
-        x = np.concatenate([state, action])
-        if cand is not None:  # exact neighbours of (s_t, a_t) from the beam's candidate set
-            ids, d2 = q.search.neighbours_at(cand, action)
-        else:
-            ids, d2 = q.index.query(q.to_z(x[None]), self.cfg.k_neighbours, self.cfg.tau_k)
-        version = q.structure_version  # the neighbour set is valid until the next change
+        ids, d2 = self._neighbours(state, action, cand)
         q_next = q.value_at(ids[0], d2[0], other)
+        if behaviour_action is not None:  # bootstrap on the greedy action, store the executed
+            action, cand = behaviour_action, None
+            ids, d2 = self._neighbours(state, action, cand)
+        x = np.concatenate([state, action])
+        version = q.structure_version  # the neighbour set is valid until the next change
         if self._prev is not None:
             self._learn(reward + self.cfg.gamma * q_next)
         self.t += 1
@@ -161,6 +175,14 @@ class IBRLLearner:
         self._prev = _Previous(x, table, ids[0], d2[0], version, cand)
         self._prev_action = action
         return action
+
+    def _neighbours(self, state, action, cand) -> tuple[np.ndarray, np.ndarray]:
+        """Neighbours of (s, a): exact from the beam's candidate set when there is one."""
+        q = self.q
+        if cand is not None:
+            return q.search.neighbours_at(cand, action)
+        x = np.concatenate([state, action])
+        return q.index.query(q.to_z(x[None]), self.cfg.k_neighbours, self.cfg.tau_k)
 
     def _observe_transition(self, x: np.ndarray, reward: float, state: np.ndarray) -> None:
         """Feed the transition model (relevance.py); a changed relevant set re-weights the

@@ -1,0 +1,125 @@
+"""The safety supervisor: a safety driver for a learner that must not leave the road while it
+learns (no ROS import).
+
+Each control step it predicts the time until the car reaches the edge of the road from the
+lane-frame lateral rate (a time-to-edge rule: dy/dt = v sin(e) + v_lat cos(e), held constant)
+and, when that time is shorter than `horizon`, hands the step to a fallback controller (the
+hand-coded lane keeper or Stanley). It hands control back once no departure is predicted
+within `release_horizon` (> horizon, so it does not toggle every step). The controller still
+lets the learner learn from the fallback's steps (off-policy: the executed action is stored,
+the target bootstraps on the greedy action) and, when `intervention_penalty` < 0, from the
+take-over itself (the penalty is added to the reward of the step that led to it, the
+intervention being the signal, as a safety driver's is in Kendall et al. 2018).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+FALLBACKS = ("handcoded", "stanley")
+
+
+@dataclass
+class SupervisorConfig:
+    """Supervisor parameters (`supervisor.<name>` in config/ibrl_controller.yaml)."""
+
+    enabled: bool = False  # a safety driver for learning: off unless asked for
+    fallback: str = "handcoded"  # handcoded | stanley: who drives when the supervisor intervenes
+    horizon: float = 1.0  # [s] intervene when the edge is predicted within this time
+    release_horizon: float = 2.0  # [s] hand back once no departure is predicted within this
+    edge_margin: float = 0.5  # [m] the "edge" is this far inside road_half_width
+    intervention_penalty: float = -1.0  # added to the learner's reward at a take-over (<= 0)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"supervisor.enabled={self.enabled!r}: must be true or false")
+        if self.fallback not in FALLBACKS:
+            raise ValueError(f"supervisor.fallback={self.fallback!r}: must be one of {FALLBACKS}")
+        for name in ("horizon", "release_horizon", "edge_margin", "intervention_penalty"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ValueError(f"supervisor.{name}={v!r}: must be a finite number")
+        if self.horizon <= 0.0 or self.release_horizon < self.horizon:
+            raise ValueError("supervisor: need 0 < horizon <= release_horizon")
+        if self.edge_margin < 0.0:
+            raise ValueError("supervisor.edge_margin must be >= 0")
+        if self.intervention_penalty > 0.0:
+            raise ValueError("supervisor.intervention_penalty must be <= 0 (a penalty)")
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One step's decision: who drives, and why."""
+
+    intervene: bool
+    takeover: bool  # this step starts an intervention
+    time_to_edge: float  # [s] predicted; inf when moving away from both edges
+    reason: str  # "" when the learner drives
+
+
+def lateral_rate(obs) -> float:
+    """dy/dt in the lane frame [m/s]: the car's velocity across the lane."""
+    e = obs.heading_error
+    return obs.speed * math.sin(e) + obs.lateral_velocity * math.cos(e)
+
+
+def time_to_edge(y: float, rate: float, edge: float) -> float:
+    """Time [s] until |y| reaches `edge` at a constant lateral rate (0 beyond it)."""
+    if abs(y) >= edge:
+        return 0.0
+    if rate > 0.0:
+        return (edge - y) / rate
+    if rate < 0.0:
+        return (edge + y) / -rate
+    return math.inf
+
+
+def make_fallback(name: str):
+    """The fallback controller by name (anything with command(obs) -> (steering, accel))."""
+    if name == "handcoded":
+        from highway_sim.handcoded import HandcodedController
+
+        return HandcodedController()
+    if name == "stanley":
+        from highway_sim.classic import StanleyController
+
+        return StanleyController()
+    raise ValueError(f"supervisor.fallback={name!r}: must be one of {FALLBACKS}")
+
+
+class SafetySupervisor:
+    """Decides per step whether the fallback drives; counts interventions per trial."""
+
+    def __init__(self, config: SupervisorConfig):
+        self.cfg = config
+        self.fallback = make_fallback(config.fallback)
+        self.active = False
+        self.trial_interventions = 0  # take-overs in this trial
+        self.trial_steps = 0  # steps the fallback drove in this trial
+        self.total_interventions = 0
+        self.total_steps = 0
+
+    def begin_trial(self) -> None:
+        self.active = False
+        self.trial_interventions = self.trial_steps = 0
+
+    def decide(self, obs) -> Decision:
+        edge = obs.road_half_width - self.cfg.edge_margin
+        tte = time_to_edge(obs.lateral_offset, lateral_rate(obs), edge)
+        takeover = not self.active and tte < self.cfg.horizon
+        if takeover:
+            self.active = True
+            self.trial_interventions += 1
+            self.total_interventions += 1
+        elif self.active and tte > self.cfg.release_horizon:
+            self.active = False
+        if not self.active:
+            return Decision(False, False, tte, "")
+        self.trial_steps += 1
+        self.total_steps += 1
+        reason = f"edge in {tte:.2f} s < {self.cfg.horizon:g} s" if takeover else "holding"
+        return Decision(True, takeover, tte, reason)
+
+    def command(self, obs) -> tuple[float, float]:
+        return self.fallback.command(obs)
