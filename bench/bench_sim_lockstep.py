@@ -81,7 +81,7 @@ def bench_processes(
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    from highway_sim.sim_node import STATE_QOS
+    from highway_sim.ros import STATE_QOS
     from ibrl_msgs.msg import TrialResult
     from ros_harness import ros_env
 
@@ -154,7 +154,8 @@ def bench_in_process(steps: int, runs: int, timeout: float, executor: str) -> li
     from rclpy.experimental import EventsExecutor
 
     from highway_sim.handcoded_node import HandcodedControllerNode
-    from highway_sim.sim_node import STATE_QOS, HighwaySimNode
+    from highway_sim.ros import STATE_QOS
+    from highway_sim.sim_node import HighwaySimNode
     from ibrl_msgs.msg import TrialResult
 
     context = rclpy.Context()

@@ -208,9 +208,9 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
     caller's process must be isolated (ros_isolation.isolate) before."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     import ibrl_msgs.msg as msgs
+    from highway_sim.ros import STATE_QOS as qos
 
     t = TARGETS[name]
     rng = np.random.default_rng(seed)
@@ -235,7 +235,6 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
     node = rclpy.create_node("hostile_publisher", context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     pubs = {topic: node.create_publisher(getattr(msgs, typ), topic, qos)
             for topic, typ in t.inputs.items()}  # fmt: skip
 

@@ -83,15 +83,11 @@ def as_plain(msg):
 
 def _publish_forever(names: list[str]) -> None:
     import rclpy
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from highway_sim.ros import LATCHED_QOS as qos
 
     rclpy.init()
     node = rclpy.create_node("contract_publisher")
-    qos = QoSProfile(
-        depth=1,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
     publishers = []
     for name in names:
         cls = message_class(name)

@@ -138,7 +138,7 @@ def sim_driven_by(make_node, spin_until, sim_argv: list[str], controller_argv: l
                   trials: int, timeout: float = 30.0):  # fmt: skip
     """Start the simulator, then (once an observer hears it, so no trial result is missed)
     the controller; yields (sim, controller, results, states) after `trials` trial results."""
-    from highway_sim.sim_node import STATE_QOS
+    from highway_sim.ros import STATE_QOS
     from ibrl_msgs.msg import TrialResult, VehicleState
 
     results, states = [], []

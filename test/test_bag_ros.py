@@ -31,13 +31,9 @@ def recorder_argv(bag: Path, *params: str) -> list[str]:
 
 
 def qos(latched: bool = False):
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from highway_sim.ros import LATCHED_QOS, STATE_QOS
 
-    return QoSProfile(
-        depth=1 if latched else 100,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
+    return LATCHED_QOS if latched else STATE_QOS
 
 
 def wait_matched(spin_until, pubs, timeout=20.0) -> None:

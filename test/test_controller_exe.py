@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 from rclpy.parameter import Parameter
 
-from highway_sim.sim_node import STATE_QOS, HighwaySimNode
+from highway_sim.ros import STATE_QOS
+from highway_sim.sim_node import HighwaySimNode
 from ibrl_controller.learner import IBRLLearner
 from ibrl_msgs.msg import LearnerStats, TrialResult
 from ros_harness import Collector, ros_env, stop_process

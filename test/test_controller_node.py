@@ -13,8 +13,9 @@ import pytest
 from rclpy.parameter import Parameter
 
 from highway_sim import ros_convert
+from highway_sim.ros import STATE_QOS
 from highway_sim.schedule import TrialSchedule
-from highway_sim.sim_node import STATE_QOS, HighwaySimNode
+from highway_sim.sim_node import HighwaySimNode
 from highway_sim.simulator import SimConfig, Simulator
 from ibrl_controller.controller import LANE_FEATURES, ControllerConfig, ControllerCore
 from ibrl_controller.controller_node import IBRLControllerNode

@@ -12,8 +12,9 @@ import math
 import pytest
 
 from highway_sim.handcoded import HandcodedController
+from highway_sim.ros import LATCHED_QOS, STATE_QOS
 from highway_sim.ros_convert import observation_from_msgs
-from highway_sim.sim_node import LATCHED_QOS, STATE_QOS, HighwaySimNode
+from highway_sim.sim_node import HighwaySimNode
 from highway_sim.simulator import SimConfig, Simulator
 from highway_sim.step_sync import StepSynchronizer
 from highway_sim.track_library import TRACK_NAMES

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from highway_sim.sim_node import STATE_QOS
+from highway_sim.ros import STATE_QOS
 from ros_harness import (
     assert_each_exits_2_naming,
     ros_env,

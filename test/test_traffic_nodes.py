@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 import yaml
 
+from highway_sim.ros import STATE_QOS
 from highway_sim.ros_convert import observation_from_msgs
-from highway_sim.sim_node import STATE_QOS, HighwaySimNode
+from highway_sim.sim_node import HighwaySimNode
 from highway_sim.simulator import SimConfig, Simulator
 from highway_sim.step_sync import StepSynchronizer
 from highway_sim.traffic.baseline import TrackingPDController

@@ -27,13 +27,8 @@ def test_serialisation_round_trips(name):
 
 
 def test_every_message_crosses_processes_unchanged(make_node, spin_until):
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from highway_sim.ros import LATCHED_QOS as qos
 
-    qos = QoSProfile(
-        depth=1,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
     node = make_node("contract_listener")
     received = {}
     for name in MESSAGE_TYPES:

@@ -13,8 +13,7 @@ from rclpy.node import Node
 from highway_sim import msg_checks, ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.handcoded import HandcodedController, load_handcoded_gains
-from highway_sim.ros_params import refuse_unknown_parameters
-from highway_sim.sim_node import STATE_QOS, spin_main
+from highway_sim.ros import STATE_QOS, declare_parameters, node_main, refuse_unknown_parameters
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_msgs.msg import LaneGeometry, VehicleCommand, VehicleState
 
@@ -74,16 +73,16 @@ class StepAnsweringNode(Node):
         self.pub.publish(self.last_command)
 
 
+NODE_PARAMETERS = {
+    "gains_file": ("", "gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
+}
+
+
 class HandcodedControllerNode(StepAnsweringNode):
     def __init__(self, **kwargs):
         super().__init__("handcoded_controller", **kwargs)
-        self.declare_parameter(
-            "gains_file",
-            "",
-            ros_convert.descriptor("gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
-        )
+        path = declare_parameters(self, NODE_PARAMETERS)["gains_file"]
         refuse_unknown_parameters(self, "gains_file only")
-        path = self.get_parameter("gains_file").value
         # one controller per dynamics model: each has its own tuned gains
         self.controllers = {
             dyn: HandcodedController(load_handcoded_gains(path, dyn) if path else None)
@@ -95,11 +94,11 @@ class HandcodedControllerNode(StepAnsweringNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return spin_main(
+    return node_main(
         "handcoded_controller_node",
         "Hand-coded lane-following controller node (gains: --ros-args "
         "-p gains_file:=config/handcoded.yaml).",
-        HandcodedControllerNode,
+        lambda _args, context: HandcodedControllerNode(context=context),
         argv,
     )
 

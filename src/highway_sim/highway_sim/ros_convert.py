@@ -1,8 +1,8 @@
 """Conversions between the simulator core's dataclasses and ibrl_msgs messages.
 
-The only module of highway_sim besides the nodes that imports ROS. Every float is copied
-as a Python float (float64 on the wire), so a run through ROS sees bit-for-bit the numbers
-a headless run sees.
+With the nodes and the ROS layer (`highway_sim.ros`), the only part of highway_sim that imports
+ROS. Every float is copied as a Python float (float64 on the wire), so a run through ROS sees
+bit-for-bit the numbers a headless run sees.
 """
 
 from __future__ import annotations
@@ -11,7 +11,6 @@ import dataclasses
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 
 from highway_sim.simulator import SimConfig
@@ -39,7 +38,6 @@ __all__ = [
     "clock_msg",
     "command_msg",
     "core_parameter_defaults",
-    "descriptor",
     "lane_msg",
     "reward_msg",
     "road_msg",
@@ -56,12 +54,6 @@ def stamp(t: float) -> Time:
     """Simulation time [s] -> builtin_interfaces/Time (exact to the nanosecond)."""
     ns = round(t * 1e9)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def descriptor(description: str, dynamic_typing: bool = False) -> ParameterDescriptor:
-    """A parameter's descriptor. dynamic_typing lets any type through to the node's own
-    validation (SimConfig names the parameter; rclpy would reject `speed:=30` as an int)."""
-    return ParameterDescriptor(description=description, dynamic_typing=dynamic_typing)
 
 
 def core_parameter_defaults() -> dict[str, tuple[object, str]]:

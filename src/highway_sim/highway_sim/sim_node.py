@@ -24,37 +24,30 @@ node at start with a message naming it (exit status 2).
 
 from __future__ import annotations
 
-import argparse
-import gc
 import math
-import signal
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
-import rclpy
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from highway_sim import ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
-from highway_sim.ros_params import refuse_unknown_parameters
+from highway_sim.ros import (
+    LATCHED_QOS,
+    STATE_QOS,
+    declare_parameters,
+    node_main,
+    refuse_unknown_parameters,
+)
 from highway_sim.schedule import TrialSchedule
 from highway_sim.simulator import Simulator, sim_config_from_params
 from highway_sim.track_library import TRACK_NAMES
 from ibrl_msgs.msg import VehicleCommand
 from ibrl_msgs.srv import ResetTrial
 
-STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(
-    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-)
 WARN_THROTTLE = 5.0  # [s] between repeats of one bad-input warning
 
 
@@ -186,11 +179,7 @@ class HighwaySimNode(Node):
         """Declare every parameter; return their values. Types are checked by NodeOptions
         and SimConfig (so `speed:=30` works and `speed:=abc` names the parameter)."""
         specs = {**NODE_PARAMETERS, **ros_convert.core_parameter_defaults()}
-        for name, (default, description) in specs.items():
-            self.declare_parameter(
-                name, default, ros_convert.descriptor(description, dynamic_typing=True)
-            )
-        values = {name: self.get_parameter(name).value for name in specs}
+        values = declare_parameters(self, specs, dynamic_typing=True)
         for name in ("schedule_tracks", "schedule_speeds"):
             values[name] = (
                 tuple(values[name]) if isinstance(values[name], list) else (values[name],)
@@ -366,85 +355,12 @@ def validate_reset(request) -> str:
     return ""
 
 
-def spin_main(
-    prog: str,
-    description: str,
-    make_node: Callable[..., Node | list[Node]],
-    argv=None,
-    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None,
-    on_exit: Callable[[list[Node]], None] | None = None,
-) -> int:
-    """The `main` of a node executable: ROS arguments, spin until Ctrl-C, and a clear
-    message with exit status 2 (not a traceback) for a bad parameter or ROS argument.
-    `make_node(args)` (or `make_node()` without add_arguments) may return several nodes,
-    composed in one executor; `on_exit(nodes)` runs before they are destroyed."""
-    argv = sys.argv if argv is None else argv
-    parser = argparse.ArgumentParser(prog=prog, description=description)
-    if add_arguments is not None:
-        add_arguments(parser)
-    parser.add_argument(
-        "--executor",
-        choices=("events", "single"),
-        default="events",
-        help="rclpy executor: 'events' (EventsExecutor, ~4x less overhead per message) or "
-        "'single' (SingleThreadedExecutor)",
-    )
-    try:
-        args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-        # Our own handlers: a signal only sets a flag, so no callback is interrupted halfway
-        # (EventsExecutor would log a KeyboardInterrupt raised in a callback as FATAL).
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as exc:  # RCLError: e.g. a params file that does not parse
-        print(f"{prog}: bad ROS arguments: {exc}", file=sys.stderr)
-        return 2
-    stop: list[int] = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda number, _frame: stop.append(number))
-    nodes: list[Node] = []
-    executor = None
-    try:
-        made = make_node(args) if add_arguments is not None else make_node()
-        nodes = made if isinstance(made, list) else [made]
-        if args.executor == "events":
-            from rclpy.experimental import EventsExecutor
-
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
-        for node in nodes:
-            executor.add_node(node)
-        while rclpy.ok() and not stop:  # not spin(): EventsExecutor.spin ignores signals
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, OSError, ParameterException) as exc:  # a bad parameter: say which
-        print(f"{prog}: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if on_exit is not None and nodes:
-            on_exit(nodes)
-        if executor is not None:  # detach before destroying: a node destroyed while still
-            # attached to an executor can deadlock its teardown (as in rclcpp#272; seen once
-            # here: a simulator that had not exited 20 s after SIGTERM)
-            for node in list(executor.get_nodes()):
-                executor.remove_node(node)
-            executor.shutdown(timeout_sec=1.0)
-        for node in reversed(nodes):
-            node.destroy_node()
-        # a node whose constructor raised (a bad parameter) is unreachable but not yet freed
-        # (its callbacks make cycles): free it while the context is valid, not at exit after
-        # shutdown, where it could crash (a bad-parameter exit seen once with SIGSEGV, not 2)
-        gc.collect()
-        rclpy.try_shutdown()
-    return 0
-
-
 def main(argv: list[str] | None = None) -> int:
-    return spin_main(
+    return node_main(
         "highway_sim_node",
         "Highway simulator node. Parameters: --ros-args --params-file "
         "config/highway_sim.yaml -p name:=value (see docs/simulator.md, 'The node').",
-        HighwaySimNode,
+        lambda _args, context: HighwaySimNode(context=context),
         argv,
     )
 

@@ -31,8 +31,14 @@ import numpy as np
 from rclpy.node import Node
 
 from highway_sim import msg_checks, ros_convert
-from highway_sim.ros_params import declare_dataclass, read_dataclass, refuse_unknown_parameters
-from highway_sim.sim_node import STATE_QOS
+from highway_sim.ros import (
+    STATE_QOS,
+    declare_dataclass,
+    declare_parameters,
+    node_main,
+    read_dataclass,
+    refuse_unknown_parameters,
+)
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_controller.controller import NODE_PARAMETERS, ControllerConfig, ControllerCore
 from ibrl_controller.features import TRACKING_FEATURES
@@ -63,8 +69,7 @@ def check_node_params(p: dict) -> None:
 class IBRLControllerNode(Node):
     def __init__(self, learner: IBRLLearner | None = None, **kwargs):
         super().__init__("ibrl_controller_node", **kwargs)
-        for name, (default, doc) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ros_convert.descriptor(doc))
+        declare_parameters(self, NODE_PARAMETERS)
         declare_dataclass(self, ControllerConfig, exclude=("learner",))
         # the learner settings of the controller's defaults (they differ from LearnerConfig's)
         declare_dataclass(self, ControllerConfig().learner, prefix="learner.")
@@ -311,9 +316,9 @@ def _reward_problem(msg: Reward) -> str:
     return ""
 
 
-def make_nodes(args) -> list:
+def make_nodes(args, context) -> list:
     """The controller node, and with --planner the planner node on the same learner."""
-    controller = IBRLControllerNode()
+    controller = IBRLControllerNode(context=context)
     if not args.planner:
         return [controller]
     # One executor, one thread: planning slices run between control steps, never during a
@@ -330,7 +335,8 @@ def make_nodes(args) -> list:
     declared = controller.list_parameters([], 0).names
     return [controller, make_planner_node(controller.core.learner, action_names=action_names,
                                           parameter_overrides=[features],
-                                          composed_parameters=declared)]  # fmt: skip
+                                          composed_parameters=declared,
+                                          context=context)]  # fmt: skip
 
 
 def _on_exit(nodes) -> None:
@@ -339,8 +345,6 @@ def _on_exit(nodes) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from highway_sim.sim_node import spin_main
-
     def add_arguments(parser) -> None:
         parser.add_argument(
             "--planner", action="store_true",
@@ -348,7 +352,7 @@ def main(argv: list[str] | None = None) -> int:
             "the planner_node section of a params file, e.g. config/planner.yaml)",
         )  # fmt: skip
 
-    return spin_main(
+    return node_main(
         "ibrl_controller_node",
         "IBRL lane-following controller node. Parameters: --ros-args --params-file "
         "config/ibrl_controller.yaml -p name:=value (see docs/parameters.md).",

@@ -24,19 +24,22 @@ and the strategy; the running controller is not affected).
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections import deque
 
 import numpy as np
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from highway_sim import msg_checks, ros_convert
-from highway_sim.ros_params import declare_dataclass, read_dataclass, refuse_unknown_parameters
-from highway_sim.sim_node import STATE_QOS
+from highway_sim import msg_checks
+from highway_sim.ros import (
+    STATE_QOS,
+    declare_dataclass,
+    declare_parameters,
+    node_main,
+    read_dataclass,
+    refuse_unknown_parameters,
+)
 from ibrl_controller.controller import LANE_FEATURES
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner
@@ -62,8 +65,7 @@ class PlannerNode(Node):
         **kwargs,
     ):
         super().__init__("planner_node", **kwargs)
-        for name, (default, doc) in NODE_PARAMETERS.items():
-            self.declare_parameter(name, default, ros_convert.descriptor(doc))
+        declare_parameters(self, NODE_PARAMETERS)
         declare_dataclass(self, PlannerConfig)
         refuse_unknown_parameters(self, also=composed_parameters)
         self.config = PlannerConfig.from_dict(read_dataclass(self, PlannerConfig))
@@ -166,30 +168,15 @@ def make_planner_node(learner: IBRLLearner, **kwargs) -> PlannerNode:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv if argv is None else argv
-    parser = argparse.ArgumentParser(
-        prog="planner_node",
-        description="Model-based planning for the IBRL learner. It must share the "
+    return node_main(
+        "planner_node",
+        "Model-based planning for the IBRL learner. It must share the "
         "controller's learner: compose it with the controller in one process "
         "(make_planner_node); standalone it needs -p load_checkpoint:=FILE and then only "
         "publishes planner stats. Parameters: --ros-args --params-file config/planner.yaml.",
+        lambda _args, context: PlannerNode(context=context),
+        argv,
     )
-    parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv)
-    node = None
-    try:
-        node = PlannerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:  # no learner to share, or a bad parameter: say which
-        print(f"planner_node: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == "__main__":

@@ -190,19 +190,17 @@ class StackMonitor:
     def __init__(self, on_trial: Callable, on_stats: Callable | None = None):
         import rclpy
 
-        from highway_sim.sim_node import STATE_QOS
+        from highway_sim.ros import STATE_QOS, RosProcess
         from ibrl_msgs.msg import LearnerStats, TrialResult
 
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("ibrl_stack_monitor", context=self.context)
+        # the CLI answers Ctrl-C itself (it stops the stack): no signal handlers here
+        self.process = RosProcess(executor="single", handle_signals=False)
+        (self.node,) = self.process.add(
+            rclpy.create_node("ibrl_stack_monitor", context=self.process.context)
+        )
         self.node.create_subscription(TrialResult, "/sim/trial_result", on_trial, STATE_QOS)
         if on_stats:
             self.node.create_subscription(LearnerStats, "/ibrl/stats", on_stats, STATE_QOS)
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
 
     def topic_types(self) -> dict[str, list[str]]:
         return dict(self.node.get_topic_names_and_types())
@@ -221,12 +219,7 @@ class StackMonitor:
         return self.node.count_publishers(topic) > 0
 
     def spin_once(self, timeout: float = 0.1) -> None:
-        self.executor.spin_once(timeout_sec=timeout)
+        self.process.spin_once(timeout)
 
     def close(self) -> None:
-        import rclpy
-
-        self.executor.remove_node(self.node)
-        self.node.destroy_node()
-        self.executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=self.context)
+        self.process.close()

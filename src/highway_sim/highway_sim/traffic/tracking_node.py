@@ -14,28 +14,27 @@ from __future__ import annotations
 
 import sys
 
-from highway_sim import ros_convert
 from highway_sim.handcoded_node import StepAnsweringNode
-from highway_sim.ros_params import refuse_unknown_parameters
-from highway_sim.sim_node import STATE_QOS, spin_main
+from highway_sim.ros import STATE_QOS, declare_parameters, node_main, refuse_unknown_parameters
 from highway_sim.traffic.baseline import IDMController, TrackingPDController, load_pd_gains
 from ibrl_msgs.msg import Tracking
 
 CONTROLLERS = ("pd", "idm")
+NODE_PARAMETERS = {
+    "controller": ("pd", "pd (gap error + relative speed, hill-climbed gains) | idm "
+                         "(Treiber's IDM)"),
+    "gains_file": ("", "PD gains YAML (config/tracking_pd.yaml); '' = the tuned defaults"),
+}
 
 
 class TrackingControllerNode(StepAnsweringNode):
     def __init__(self, **kwargs):
         super().__init__("tracking_controller", require_tracking=True, **kwargs)
-        self.declare_parameter("controller", "pd", ros_convert.descriptor(
-            "pd (gap error + relative speed, hill-climbed gains) | idm (Treiber's IDM)"))
-        self.declare_parameter("gains_file", "", ros_convert.descriptor(
-            "PD gains YAML (config/tracking_pd.yaml); '' = the tuned defaults"))  # fmt: skip
+        params = declare_parameters(self, NODE_PARAMETERS)
         refuse_unknown_parameters(self, "controller and gains_file only")
-        kind = self.get_parameter("controller").value
+        kind, path = params["controller"], params["gains_file"]
         if kind not in CONTROLLERS:
             raise ValueError(f"parameter 'controller' must be one of {CONTROLLERS}, got {kind!r}")
-        path = self.get_parameter("gains_file").value
         if kind == "pd":
             self.controller = TrackingPDController(load_pd_gains(path) if path else None)
         else:
@@ -51,11 +50,11 @@ class TrackingControllerNode(StepAnsweringNode):
 
 
 def main(argv: list[str] | None = None) -> int:
-    return spin_main(
+    return node_main(
         "tracking_controller_node",
         "Hand-coded vehicle-tracking controller node (--ros-args -p controller:=pd|idm "
         "-p gains_file:=config/tracking_pd.yaml).",
-        TrackingControllerNode,
+        lambda _args, context: TrackingControllerNode(context=context),
         argv,
     )
 

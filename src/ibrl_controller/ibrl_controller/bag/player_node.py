@@ -13,7 +13,6 @@ published on /clock so nodes with use_sim_time follow the bag. SIGINT/SIGTERM st
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
@@ -81,27 +80,20 @@ def wait_for_subscribers(pubs: dict, timeout: float, stop: threading.Event) -> b
 
 
 def _qos_for(topic):
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from highway_sim.ros import adapted_qos
 
     reliability, durability = adapted_policies(topic.offered_qos_profiles)
     latched = durability == "transient_local"
     depths = [int(p.get("depth", 0) or 0) for p in topic.offered_qos_profiles]
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=max([1, *depths]) if latched else 1000,
-        reliability=ReliabilityPolicy.RELIABLE
-        if reliability == "reliable"
-        else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
+    return adapted_qos(reliability, durability, max([1, *depths]) if latched else 1000)
 
 
 def play(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
     """Play a bag as the CLI/node arguments say; returns an exit code."""
     import rclpy
-    from rclpy.signals import SignalHandlerOptions
     from rosgraph_msgs.msg import Clock
 
+    from highway_sim.ros import RosProcess
     from ibrl_controller.bag.recorder_node import message_class
 
     try:
@@ -117,15 +109,15 @@ def play(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
     except (BagError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    previous = {
-        sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
-    }
-    context = rclpy.Context()
-    rclpy.init(args=ros_args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    try:  # publishing is the player's own loop: no executor
+        process = RosProcess(ros_args, executor=None, restore_signals=True)
+    except ValueError as exc:
+        bag.close()
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    stop = process.stop
     try:
-        node = rclpy.create_node("player", context=context)
+        (node,) = process.add(rclpy.create_node("player", context=process.context))
         pubs = {}
 
         def publish(msg) -> None:
@@ -175,11 +167,7 @@ def play(args: argparse.Namespace, ros_args: list[str] | None = None) -> int:
         return 0
     finally:
         bag.close()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        process.close()
 
 
 def main(argv: list[str] | None = None) -> int:

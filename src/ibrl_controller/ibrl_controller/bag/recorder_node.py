@@ -16,23 +16,16 @@ SIGINT/SIGTERM: stop discovering, drain what the middleware still holds, close t
 
 from __future__ import annotations
 
-import argparse
 import importlib
-import signal
 import sys
 import threading
 import time
 
-import rclpy
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
-from rclpy.utilities import remove_ros_args
 
-from highway_sim.ros_params import refuse_unknown_parameters
+from highway_sim.ros import adapted_qos, node_main, refuse_unknown_parameters
 from ibrl_controller.bag.definitions import split_type
 from ibrl_controller.bag.qos import adapted_policies, qos_dict
 from ibrl_controller.bag.selection import TopicFilter, bag_folder
@@ -179,16 +172,7 @@ class RecorderNode(Node):
             return
         offered = [offered_qos(p.qos_profile) for p in publishers]
         reliability, durability = adapted_policies(offered)
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=self.qos_depth,
-            reliability=ReliabilityPolicy.RELIABLE
-            if reliability == "reliable"
-            else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL
-            if durability == "transient_local"
-            else DurabilityPolicy.VOLATILE,
-        )
+        qos = adapted_qos(reliability, durability, self.qos_depth)
         type_hash = str(getattr(publishers[0], "topic_type_hash", "") or "")
         if not type_hash.startswith("RIHS01_"):
             type_hash = ""
@@ -237,51 +221,33 @@ class RecorderNode(Node):
             self.writer.close()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="recorder_node",
-        description="Record ROS 2 topics into a rosbag2 MCAP bag (bags/<prefix>_<time>/). "
-        "Parameters (see config/recorder.yaml) come as --ros-args -p name:=value or "
-        "--params-file; SIGINT/SIGTERM closes the bag.",
-    )
-    return parser
+DESCRIPTION = (
+    "Record ROS 2 topics into a rosbag2 MCAP bag (bags/<prefix>_<time>/). Parameters (see "
+    "config/recorder.yaml) come as --ros-args -p name:=value or --params-file; SIGINT/SIGTERM "
+    "closes the bag."
+)
+
+
+def _record(process, nodes) -> None:
+    process.spin()
+    nodes[0].drain(process.executor)
+
+
+def _close(nodes) -> None:
+    node = nodes[0]
+    node.close()
+    counts = node.writer.counts
+    print(f"recorder: wrote {sum(counts.values())} messages on {len(counts)} topics to "
+          f"{node.writer.path}", flush=True)  # fmt: skip
 
 
 def run(argv: list[str]) -> int:
-    """Run the recorder until SIGINT/SIGTERM; argv as sys.argv (ROS args included)."""
-    build_parser().parse_args(remove_ros_args(argv)[1:])
-    stop = threading.Event()
-    previous = {
-        sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
-    }
-    context = rclpy.Context()
-    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        node = RecorderNode(context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        node.drain(executor)
-        executor.remove_node(node)
-    except (ValueError, OSError, ParameterException) as exc:  # a bad parameter: say which
-        print(f"recorder_node: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.close()
-            counts = node.writer.counts
-            print(
-                f"recorder: wrote {sum(counts.values())} messages on {len(counts)} topics "
-                f"to {node.writer.path}",
-                flush=True,
-            )
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return 0
+    """Run the recorder until SIGINT/SIGTERM; argv as sys.argv (ROS args included). The
+    signal handlers are restored afterwards (`ibrl bag record` runs it in its own process)."""
+    return node_main("recorder_node", DESCRIPTION,
+                     lambda _args, context: RecorderNode(context=context), argv,
+                     execute=_record, on_exit=_close, executors=("single",),
+                     restore_signals=True)  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> int:

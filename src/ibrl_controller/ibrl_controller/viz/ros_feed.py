@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from highway_sim.sim_node import LATCHED_QOS, STATE_QOS
+from highway_sim.ros import LATCHED_QOS, STATE_QOS
 from highway_sim.step_sync import StepSynchronizer
 from ibrl_controller.viz import drive
 from ibrl_controller.viz.live import LiveViz

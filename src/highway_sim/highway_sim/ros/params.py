@@ -1,6 +1,8 @@
-"""Dataclass <-> ROS 2 parameters, so every core's typed config is a node's parameter set.
+"""Parameter declaration for every node: described parameters, dataclass <-> parameters, and
+the refusal of names no node declared.
 
-`declare_dataclass(node, Cls, prefix)` declares one parameter per field (default = the
+`declare_parameters(node, {name: (default, description)})` declares a table and returns the
+values; `declare_dataclass(node, Cls, prefix)` declares one parameter per field (default = the
 field's default; tuples become arrays); `read_dataclass` reads them back into a dict for
 `Cls.from_dict` / `Cls(**...)`, whose validation names the bad parameter.
 """
@@ -11,6 +13,21 @@ import dataclasses
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
+
+
+def descriptor(description: str, dynamic_typing: bool = False) -> ParameterDescriptor:
+    """A parameter's descriptor. dynamic_typing lets any type through to the node's own
+    validation (SimConfig names the parameter; rclpy would reject `speed:=30` as an int)."""
+    return ParameterDescriptor(description=description, dynamic_typing=dynamic_typing)
+
+
+def declare_parameters(
+    node, specs: dict[str, tuple[Any, str]], dynamic_typing: bool = False
+) -> dict[str, Any]:
+    """Declare each `name: (default, description)`; returns name -> the value it got."""
+    for name, (default, description) in specs.items():
+        node.declare_parameter(name, default, descriptor(description, dynamic_typing))
+    return {name: node.get_parameter(name).value for name in specs}
 
 
 def field_defaults(cls, exclude: tuple[str, ...] = ()) -> dict[str, Any]:
