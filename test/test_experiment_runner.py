@@ -18,11 +18,10 @@ import time
 from pathlib import Path
 
 import pytest
+import runner
 
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "bench" / "experiments"
-sys.path.insert(0, str(EXP))
-import runner  # noqa: E402
 
 # 2 learners x 2 seeds (+ the hand-coded runs on the same trials): 6 runs of about a second,
 # each saving its state after every trial

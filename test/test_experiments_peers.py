@@ -92,7 +92,6 @@ def test_forgetting_smoke(tmp_path):
 def test_peers_schedule_trains_and_evaluates_on_every_figure4_cell():
     """--schedule: the learner's trials cycle Figure 4's 9 cells (tracks fastest, as
     figure4.py trains) and every greedy evaluation covers all of them."""
-    sys.path.insert(0, str(EXP))
     import peers
 
     argv = ["--part", "learners", "--schedule", "--smoke", "--learners", "ibrl"]

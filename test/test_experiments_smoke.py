@@ -120,7 +120,6 @@ def test_workers_build_their_configuration_from_what_the_parent_read(tmp_path):
     afterwards does not reach the runs, and the resolved parameters serialise into the JSON."""
     import shutil
 
-    sys.path.insert(0, str(SCRIPT.parent))
     import figure4 as f4
 
     cfg, planner = tmp_path / "controller.yaml", tmp_path / "planner.yaml"
