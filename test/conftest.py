@@ -14,6 +14,18 @@ ros_harness.isolate_process()
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.fixture(autouse=True)
+def _ros_needs_its_marker(request, monkeypatch):
+    """A test without the `ros` marker may neither initialise rclpy nor start a ROS process
+    (ros_harness.ros_env refuses), so `-m "not ros"` starts no node."""
+    if request.node.get_closest_marker("ros") is not None:
+        return
+    import rclpy
+
+    monkeypatch.setenv(ros_harness.UNMARKED_TEST, request.node.nodeid)
+    monkeypatch.setattr(rclpy, "init", lambda *_a, **_k: ros_harness.refuse_unmarked())
+
+
 @pytest.fixture
 def ros_context():
     """A fresh, initialised rclpy context for one test; shut down afterwards."""

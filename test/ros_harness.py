@@ -29,9 +29,21 @@ def isolate_process() -> int:
     return isolate(respect_user_domain=False)  # tests never share a user's domain
 
 
+# set (to the test's id) while a test without the `ros` marker runs (conftest.py)
+UNMARKED_TEST = "IBRL_TEST_WITHOUT_ROS_MARKER"
+
+
+def refuse_unmarked() -> None:
+    import pytest
+
+    pytest.fail(f"{os.environ[UNMARKED_TEST]} starts ROS: mark it `ros`", pytrace=False)
+
+
 def ros_env(**extra: str) -> dict[str, str]:
     """Environment for a child process: the parent's, intact (the ROS wheels' bootstrap
     needs its LD_LIBRARY_PATH), with this test process's isolation."""
+    if os.environ.get(UNMARKED_TEST):
+        refuse_unmarked()
     isolate_process()
     env = dict(os.environ)
     env.update(extra)

@@ -10,7 +10,7 @@ import pytest
 from ibrl_controller.learner import IBRLLearner
 from ibrl_controller.stack import Stack, StackMonitor, StackSpec
 
-pytestmark = pytest.mark.slow  # three ROS processes: ~15 s on a loaded 2-core machine
+pytestmark = [pytest.mark.ros, pytest.mark.slow]  # three ROS processes: ~15 s
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM])  # SIGINT: Stack.stop, test_cli_verbs.py

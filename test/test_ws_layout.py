@@ -54,6 +54,7 @@ def test_ament_python_layout(pkg):
     assert console_scripts(pkg), f"{pkg} declares no console entry points"
 
 
+@pytest.mark.ros  # starts each ROS executable (with --help: no node)
 @pytest.mark.parametrize("pkg,exe", [(p, e) for p in PYTHON_PACKAGES for e in console_scripts(p)])
 def test_ros2_run_lookup_finds_and_starts_each_executable(pkg, exe):
     path = ros2_run_path(pkg, exe)
