@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -33,7 +34,8 @@ def main() -> int:
         os.environ.setdefault("XDG_DATA_HOME", f"{tmp}/data")
         from ibrl_controller.viz.convert import convert_bag
         from ibrl_controller.viz.live import LiveViz
-        from ibrl_controller.viz.synthetic import synthesize_drive, write_bag
+        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
+        from synthetic_drive import synthesize_drive, write_bag  # test data
 
         steps = int(args.messages / MESSAGES_PER_STEP)
         trials = max(1, round(steps / args.steps_per_trial))

@@ -16,7 +16,7 @@ from ibrl_controller.viz.bagio import DEFAULT_TOPICS, BagReadError, make_typesto
 from ibrl_controller.viz.convert import convert_bag
 from ibrl_controller.viz.live import rerun_executable, start_web_server
 from ibrl_controller.viz.rrdread import read_rrd
-from ibrl_controller.viz.synthetic import synthesize_drive, write_bag
+from synthetic_drive import synthesize_drive, write_bag
 
 SCALARS = "Scalars:scalars"
 

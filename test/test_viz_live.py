@@ -12,7 +12,7 @@ from ibrl_controller.viz import drive
 from ibrl_controller.viz.convert import convert_bag
 from ibrl_controller.viz.live import LiveViz, rerun_executable
 from ibrl_controller.viz.rrdread import read_rrd
-from ibrl_controller.viz.synthetic import (
+from synthetic_drive import (
     Q_FEATURES,
     synthesize_drive,
     synthetic_greedy,

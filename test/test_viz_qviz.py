@@ -7,7 +7,7 @@ import pytest
 
 from ibrl_controller.viz import drive, qviz
 from ibrl_controller.viz.rrdread import read_rrd
-from ibrl_controller.viz.synthetic import Q_FEATURES, synthetic_greedy, synthetic_memory
+from synthetic_drive import Q_FEATURES, synthetic_greedy, synthetic_memory
 
 pytestmark = pytest.mark.usefixtures("rerun_home")
 

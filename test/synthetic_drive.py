@@ -1,6 +1,7 @@
 """A plausible synthetic drive around an oval and a writer of it as a rosbag2 bag.
 
-For tests, the benchmark and the documentation picture, where the simulator is not needed:
+Test data (kept beside the tests, not in the package) for the viewer's tests, the conversion
+benchmark and the documentation picture, where the simulator is not needed:
 a stadium-shaped track, a noisy lane-keeping controller in Frenet coordinates (lateral offset
 e, heading error psi), trials that end off road or at a time limit, and learner / planner
 statistics with believable trends. Written with `rosbags` (MCAP storage, rosbag2 version 9).
@@ -572,7 +573,7 @@ def write_demo_recording(
 
 
 def main(argv: list[str] | None = None) -> int:
-    """python -m ibrl_controller.viz.synthetic OUT.rrd [--bag DIR] [--trials N] [--steps N]"""
+    """python test/synthetic_drive.py OUT.rrd [--bag DIR] [--trials N] [--steps N]"""
     import argparse
 
     p = argparse.ArgumentParser(description="Write a synthetic drive as a bag and a recording.")
