@@ -31,7 +31,7 @@ planner_node:
     index_shard: 4096         # [instances] predecessor-index shard (rebuilt in 2 budgeted pieces)
     maintenance_batch: 2048   # [instances] sweeping: model-change pass batch (one piece)
     maintenance_share: 0.5    # time mode: share of a slice deferred work may take before updates
-    # guards against planning amplifying over-estimation (calibration failure mode 6)
+    # guards against planning amplifying over-estimation (simulated backups compound model errors)
     alpha_scale: 0.5          # planning step size = alpha_scale * alpha(t) ...
     alpha_max: 0.5            # ... at most this
     require_support: true     # skip simulated pairs whose s' has no instance within tau_k

@@ -135,8 +135,8 @@ def test_corrupt_truncated_and_wrong_version_are_refused(tmp_path):
 
 
 def test_loaded_full_sigma_learner_has_complete_candidate_sets(tmp_path):
-    """The candidate projection follows the loaded Sigma (it used to stay the initial one's,
-    so after a load with a learned full Sigma the beam search missed real neighbours)."""
+    """The candidate projection follows the loaded Sigma, or after a load with a learned full
+    Sigma the beam search would miss real neighbours."""
     cfg = LearnerConfig(
         max_instances=300, tau_d=0.05, bandwidth=0.2, sigma_mode="full",
         metric_commit_every=150, metric_commit_tol=0.0, sigma_lr=1.0,

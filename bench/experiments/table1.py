@@ -4,8 +4,8 @@ trial and completion rate per track and speed, including 45 m/s on the curved hi
 the paper's hand-coded controller left the road.
 
 One learner per cell (track x speed), trained from scratch on that cell alone: the state has no
-speed (calibration failure mode 5, "one learner per speed"), and on the complex car the
-steering correction a state needs grows with V^2 (understeer, actuator lag). The hand-coded
+speed, so one learner across speeds would average incompatible corrections, and on the complex
+car the steering correction a state needs grows with V^2 (understeer, actuator lag). The hand-coded
 controller (its complex-car gains) drives the very same training trials (same simulator seed).
 After training the greedy policy and the hand-coded controller drive the same fixed-seed
 evaluation trials. Shared machinery (learner factories, trial loop, evaluation) comes from

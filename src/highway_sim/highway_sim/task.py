@@ -1,6 +1,6 @@
 """The lane-following task's reward and the per-trial bookkeeping (Section 3, Figure 4).
 
-Reward per control step (the calibration's proven choice):
+Reward per control step (quadratic in lateral and heading error, so small errors cost little):
     r = -(y^2 + (c e)^2) dt,   y lateral offset [m], e heading error [rad], c = 5,
 and r = off_road_penalty (-10) instead on the step that leaves the road (|y| > road half width),
 which ends the trial.

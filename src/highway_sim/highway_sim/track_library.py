@@ -65,7 +65,7 @@ def straight(length: float) -> Segment:
 
 
 def oval() -> Track:
-    """Two 800 m straights joined by 180 deg turns of radius 150 m (as in the calibration run)."""
+    """Two 800 m straights joined by 180 deg turns of radius 150 m (the default track)."""
     half = [straight(800.0), *turn(180.0, 150.0, 60.0)]
     return Track("oval", half + half, closed=True)
 
