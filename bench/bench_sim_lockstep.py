@@ -79,17 +79,13 @@ def bench_processes(
 ) -> tuple[list[float], float]:
     """(rates of each counted trial, CPU seconds of the two child processes per counted step)."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
-    from highway_sim.ros import STATE_QOS
+    from highway_sim.ros import STATE_QOS, RosProcess
     from ibrl_msgs.msg import TrialResult
     from ros_harness import ros_env
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("bench_listener", context=context)
-    ex = SingleThreadedExecutor(context=context)
-    ex.add_node(node)
+    process = RosProcess(handle_signals=False)
+    (node,) = process.add(rclpy.create_node("bench_listener", context=process.context))
     stamps: list[float] = []
     steps_seen: list[int] = []
     cpu: list[float] = []  # CPU seconds of both children at each result
@@ -119,7 +115,7 @@ def bench_processes(
     try:
         deadline = time.monotonic() + timeout
         while len(stamps) < runs + 1 and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.1)
+            process.spin_once(0.1)
     finally:
         for proc in (sim, ctrl):
             proc.send_signal(2)
@@ -128,9 +124,7 @@ def bench_processes(
                 proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 proc.kill()
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=context)
+        process.close()
     if len(stamps) < runs + 1:
         log.seek(0)
         raise SystemExit(f"only {len(stamps)} trials finished in {timeout} s:\n{log.read()}")
@@ -150,17 +144,14 @@ def _cpu_seconds(pid: int) -> float:
 
 def bench_in_process(steps: int, runs: int, timeout: float, executor: str) -> list[float]:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.experimental import EventsExecutor
 
     from highway_sim.handcoded_node import HandcodedControllerNode
-    from highway_sim.ros import STATE_QOS
+    from highway_sim.ros import STATE_QOS, RosProcess
     from highway_sim.sim_node import HighwaySimNode
     from ibrl_msgs.msg import TrialResult
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    ex = (EventsExecutor if executor == "events" else SingleThreadedExecutor)(context=context)
+    process = RosProcess(executor=executor, handle_signals=False)
+    context = process.context
     stamps: list[float] = []
     overrides = []
     for p in sim_params(steps, runs + 1):
@@ -172,17 +163,13 @@ def bench_in_process(steps: int, runs: int, timeout: float, executor: str) -> li
     listener.create_subscription(
         TrialResult, "/sim/trial_result", lambda m: stamps.append(time.perf_counter()), STATE_QOS
     )
-    for n in (ctrl, sim, listener):
-        ex.add_node(n)
+    process.add([ctrl, sim, listener])
     try:
         deadline = time.monotonic() + timeout
         while len(stamps) < runs + 1 and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.1)
+            process.spin_once(0.1)
     finally:
-        ex.shutdown()
-        for n in (ctrl, sim, listener):
-            n.destroy_node()
-        rclpy.shutdown(context=context)
+        process.close()
     return rates_from_results(stamps, steps)
 
 

@@ -135,27 +135,24 @@ def bench_realtime(args, dt: float = 0.05, planner: bool = False) -> dict:
     import subprocess
 
     import numpy as np
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
+    from highway_sim.ros import RosProcess
     from ibrl_controller.controller_node import IBRLControllerNode
     from ibrl_controller.planner_node import make_planner_node
     from ibrl_controller.stack import ros2_run_argv, ros_args
     from ros_harness import ros_env
 
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = IBRLControllerNode(context=context,
-                              parameter_overrides=lane_parameters() if planner else [])  # fmt: skip
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    process = RosProcess(handle_signals=False)
+    context = process.context
+    (node,) = process.add(IBRLControllerNode(
+        context=context, parameter_overrides=lane_parameters() if planner else []))  # fmt: skip
     pnode = None
     if planner:
-        pnode = make_planner_node(node.core.learner, context=context, parameter_overrides=[
-            Parameter("budget_mode", value="time"), Parameter("until_next_state", value=True),
-            Parameter("reward_max", value=0.0)])  # fmt: skip
-        executor.add_node(pnode)
+        (pnode,) = process.add(make_planner_node(node.core.learner, context=context,
+            parameter_overrides=[Parameter("budget_mode", value="time"),
+                                 Parameter("until_next_state", value=True),
+                                 Parameter("reward_max", value=0.0)]))  # fmt: skip
     sim_params = {"mode": "realtime", "dt": dt, "track": args.track, "speed": args.speed,
                   "max_trial_time": args.trial_time, "seed": args.seed}  # fmt: skip
     sim = subprocess.Popen(
@@ -165,12 +162,12 @@ def bench_realtime(args, dt: float = 0.05, planner: bool = False) -> dict:
     try:
         deadline = time.monotonic() + 30.0
         while not node.latencies and time.monotonic() < deadline:  # discovery
-            executor.spin_once(timeout_sec=0.05)
+            process.spin_once(0.05)
         node.latencies.clear()
         p0 = (pnode.planner.stats.updates, pnode.planner.stats.transitions) if pnode else (0, 0)
         end = time.monotonic() + args.realtime_seconds
         while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.05)
+            process.spin_once(0.05)
         lat = np.array(node.latencies) * 1e3
         backups = 0.0
         if pnode is not None:
@@ -179,13 +176,7 @@ def bench_realtime(args, dt: float = 0.05, planner: bool = False) -> dict:
     finally:
         sim.send_signal(2)
         sim.wait(timeout=10)
-        if pnode is not None:
-            executor.remove_node(pnode)
-            pnode.destroy_node()
-        executor.remove_node(node)
-        node.destroy_node()
-        executor.shutdown()
-        rclpy.shutdown(context=context)
+        process.close()
     if not len(lat):
         raise SystemExit("realtime: no command was published")
     return {"n": len(lat), "p50": float(np.percentile(lat, 50)),

@@ -207,10 +207,10 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
     """Run node `name` under hostile input for `seconds`; the report says how it coped. The
     caller's process must be isolated (ros_isolation.isolate) before."""
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
     import ibrl_msgs.msg as msgs
     from highway_sim.ros import STATE_QOS as qos
+    from highway_sim.ros import RosProcess
 
     t = TARGETS[name]
     rng = np.random.default_rng(seed)
@@ -230,11 +230,9 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
     log = work / "node.log"
     with log.open("w") as fh:
         proc = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=dict(os.environ))
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    node = rclpy.create_node("hostile_publisher", context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
+    process = RosProcess(handle_signals=False)
+    (node,) = process.add(rclpy.create_node("hostile_publisher", context=process.context))
+    executor = process.executor
     pubs = {topic: node.create_publisher(getattr(msgs, typ), topic, qos)
             for topic, typ in t.inputs.items()}  # fmt: skip
 
@@ -291,9 +289,7 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
                 proc.kill()
                 proc.wait()
         rep.exit_code = proc.returncode
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        process.close()
     rep.log_tail = "\n".join(log.read_text(errors="replace").splitlines()[-5:])
     if name == "controller":
         from ibrl_controller.learner import IBRLLearner
