@@ -157,7 +157,10 @@ def node_main(
         executor = getattr(args, "executor", executors[0])
         process = RosProcess(argv, executor, restore_signals=restore_signals)
         nodes = process.add(make_nodes(args, process.context))
-        (execute or (lambda p, _nodes: p.spin()))(process, nodes)
+        if execute is None:
+            process.spin()
+        else:
+            execute(process, nodes)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BAD_INPUT as exc:

@@ -243,7 +243,8 @@ def _close(nodes) -> None:
 
 def run(argv: list[str]) -> int:
     """Run the recorder until SIGINT/SIGTERM; argv as sys.argv (ROS args included). The
-    signal handlers are restored afterwards (`ibrl bag record` runs it in its own process)."""
+    signal handlers are restored afterwards, since `ibrl bag record` calls it in the CLI's
+    process."""
     return node_main("recorder_node", DESCRIPTION,
                      lambda _args, context: RecorderNode(context=context), argv,
                      execute=_record, on_exit=_close, executors=("single",),
