@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The test command: set-up (idempotent), lint, then the whole pytest suite.
-# Extra arguments go to pytest, e.g. scripts/test.sh -k sim -x
+# Extra arguments go to pytest, e.g. scripts/test.sh -k sim -x, or -m "not ros" for the
+# tests that start no ROS node (the marker is enforced by test/conftest.py)
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/setup.sh"
