@@ -30,7 +30,11 @@ def good_lane() -> LaneGeometry:
 def test_plausible_messages_pass():
     assert msg_checks.problem(good_state()) == ""
     assert msg_checks.problem(good_lane()) == ""
-    assert msg_checks.problem(Reward(reward=-0.5)) == ""
+    assert msg_checks.problem(Reward(step=1, reward=-0.5)) == ""
+
+
+def test_a_reward_for_a_trials_first_state_is_refused():
+    assert "first state" in msg_checks.problem(Reward(step=0, reward=-0.5))
 
 
 @pytest.mark.parametrize("field,value", [("speed", math.nan), ("x", math.inf),

@@ -1,4 +1,5 @@
-"""What a receiving node accepts from each message: physically meaningful bounds per field.
+"""What a receiving node accepts from each message: physically meaningful bounds per field and
+the step protocol's rules (no reward for a trial's first state).
 
 Every subscriber checks a message with `problem(msg)` before it reaches a core; a message with
 a problem is dropped (a throttled one-line warning, a counter in the node's stats). The bounds
@@ -76,6 +77,13 @@ def problem(msg) -> str:
     if bad:
         text = ", ".join(f"{n}={_short(getattr(msg, n))}" for n in bad)
         return f"non-finite or out of bounds: {text}"
+    return _protocol_problem(kind, msg)
+
+
+def _protocol_problem(kind: str, msg) -> str:
+    """What the step protocol rules out (docs/architecture.md, 'The message contract')."""
+    if kind == "Reward" and msg.step == 0:
+        return "a reward for a trial's first state (it has none)"
     return ""
 
 

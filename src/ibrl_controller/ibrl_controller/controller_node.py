@@ -153,7 +153,7 @@ class IBRLControllerNode(Node):
         self._take("lane", msg, msg_checks.problem(msg))
 
     def _on_reward(self, msg: Reward) -> None:
-        self._take("reward", msg, _reward_problem(msg))
+        self._take("reward", msg, msg_checks.problem(msg))
 
     def _on_tracking(self, msg: Tracking) -> None:
         self._take("tracking", msg, msg_checks.problem(msg))
@@ -305,15 +305,6 @@ class IBRLControllerNode(Node):
                 self.get_logger().error(str(exc))
                 return
             self.get_logger().info(f"checkpoint: {path} ({self.core.learner.q.count} instances)")
-
-
-def _reward_problem(msg: Reward) -> str:
-    problem = msg_checks.problem(msg)
-    if problem:
-        return problem
-    if msg.step == 0:
-        return "a reward for a trial's first state (it has none)"
-    return ""
 
 
 def make_nodes(args, context) -> list:
