@@ -29,9 +29,21 @@ def isolate_process() -> int:
     return isolate(respect_user_domain=False)  # tests never share a user's domain
 
 
+# set (to the test's id) while a test without the `ros` marker runs (conftest.py)
+UNMARKED_TEST = "IBRL_TEST_WITHOUT_ROS_MARKER"
+
+
+def refuse_unmarked() -> None:
+    import pytest
+
+    pytest.fail(f"{os.environ[UNMARKED_TEST]} starts ROS: mark it `ros`", pytrace=False)
+
+
 def ros_env(**extra: str) -> dict[str, str]:
     """Environment for a child process: the parent's, intact (the ROS wheels' bootstrap
     needs its LD_LIBRARY_PATH), with this test process's isolation."""
+    if os.environ.get(UNMARKED_TEST):
+        refuse_unmarked()
     isolate_process()
     env = dict(os.environ)
     env.update(extra)
@@ -138,7 +150,7 @@ def sim_driven_by(make_node, spin_until, sim_argv: list[str], controller_argv: l
                   trials: int, timeout: float = 30.0):  # fmt: skip
     """Start the simulator, then (once an observer hears it, so no trial result is missed)
     the controller; yields (sim, controller, results, states) after `trials` trial results."""
-    from highway_sim.sim_node import STATE_QOS
+    from highway_sim.ros import STATE_QOS
     from ibrl_msgs.msg import TrialResult, VehicleState
 
     results, states = [], []
