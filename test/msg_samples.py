@@ -26,6 +26,7 @@ MESSAGE_TYPES = [
     "Road",
     "Tracking",
     "Traffic",
+    "SupervisorEvent",
 ]
 
 _SCALARS = {

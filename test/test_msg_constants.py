@@ -10,7 +10,7 @@ from ibrl_controller.bag.definitions import full_definition
 
 MESSAGES = [
     "LaneGeometry", "LearnerStats", "PlannerStats", "Reward", "Road", "Tracking", "Traffic",
-    "Transition", "TrialResult", "VehicleCommand", "VehicleState",
+    "Transition", "TrialResult", "VehicleCommand", "VehicleState", "SupervisorEvent",
 ]  # fmt: skip
 
 

@@ -87,3 +87,19 @@ def test_bad_supervisor_settings_are_refused_naming_them(key, value):
         controller_config_from_params({f"supervisor.{key}": value})
     with pytest.raises(ValueError, match="unknown supervisor parameter"):
         controller_config_from_params({"supervisor.pilot": 1})
+
+
+def test_the_rerun_view_shows_each_takeover_and_why():
+    import rerun as rr
+
+    from ibrl_controller.viz import drive
+
+    rec = rr.RecordingStream("supervisor-test")
+    rec.memory_recording()
+    cols = {"sim_time": np.array([0.0, 0.1, 0.2]), "trial": np.array([3, 3, 3]),
+            "intervene": np.array([0.0, 1.0, 1.0]), "takeover": np.array([False, True, False]),
+            "time_to_edge": np.array([np.inf, 0.8, 1.2]),
+            "reason": np.array(["", "edge in 0.80 s < 1 s", "holding"]),
+            "trial_interventions": np.array([0, 1, 1])}  # fmt: skip
+    sent = drive.send_supervisor(rec, cols)
+    assert drive.SUPERVISOR_LOG in sent and f"{drive.SUPERVISOR}/intervene" in sent

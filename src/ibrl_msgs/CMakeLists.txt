@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Road.msg"
   "msg/Tracking.msg"
   "msg/Traffic.msg"
+  "msg/SupervisorEvent.msg"
   "srv/ResetTrial.srv"
   DEPENDENCIES std_msgs
 )

@@ -190,6 +190,7 @@ class ControllerCore:
         if not np.all(np.isfinite(state)):
             raise ValueError(f"non-finite state features {dict(zip(self.features.names, state))}")
         self.last_state = state
+        self.last_decision = None
         if terminal:
             if self.learning:
                 self.learner.step(state, reward, terminal=not truncated, truncated=truncated)

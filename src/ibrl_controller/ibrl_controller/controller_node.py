@@ -48,6 +48,7 @@ from ibrl_msgs.msg import (
     LaneGeometry,
     LearnerStats,
     Reward,
+    SupervisorEvent,
     Tracking,
     Transition,
     VehicleCommand,
@@ -55,6 +56,7 @@ from ibrl_msgs.msg import (
 )
 
 LATENCY_WINDOW = 10_000  # [steps] latencies kept (ring buffer)
+TIME_TO_EDGE_CAP = 1000.0  # [s] a car moving away from both edges: inf, sent as this
 # Declared by rclpy itself (or by a launch system), so never "unknown" here.
 def check_node_params(p: dict) -> None:
     """ValueError naming the first bad node parameter."""
@@ -124,6 +126,11 @@ class IBRLControllerNode(Node):
         self.pub_command = self.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
         self.pub_transition = self.create_publisher(Transition, "/ibrl/transition", STATE_QOS)
         self.pub_stats = self.create_publisher(LearnerStats, "/ibrl/stats", STATE_QOS)
+        self.pub_supervisor = (
+            self.create_publisher(SupervisorEvent, "/ibrl/supervisor", STATE_QOS)
+            if self.core.supervisor is not None
+            else None
+        )
         self.create_subscription(VehicleState, "/vehicle/state", self._on_state, STATE_QOS)
         self.create_subscription(LaneGeometry, "/lane/geometry", self._on_lane, STATE_QOS)
         self.create_subscription(Reward, "/sim/reward", self._on_reward, STATE_QOS)
@@ -210,6 +217,8 @@ class IBRLControllerNode(Node):
         self.step_time = time.perf_counter() - t0
         self._publish_command(parts.state, steering, acceleration)
         self.last_step_wall = time.monotonic()
+        if self.core.last_decision is not None:
+            self._publish_supervisor(parts.state, self.core.last_decision)
         self._publish_transition(parts, reward, terminal and not truncated)
         if terminal:
             self.trials_seen += 1
@@ -261,6 +270,17 @@ class IBRLControllerNode(Node):
         msg.step_time = self.step_time
         msg.rejected = self.rejected
         self.pub_stats.publish(msg)
+
+    def _publish_supervisor(self, state: VehicleState, decision) -> None:
+        sup = self.core.supervisor
+        msg = SupervisorEvent(trial=state.trial, step=self.core.learner.t)
+        msg.header = state.header
+        msg.intervene, msg.takeover = decision.intervene, decision.takeover
+        msg.time_to_edge = min(decision.time_to_edge, TIME_TO_EDGE_CAP)
+        msg.reason, msg.fallback = decision.reason, sup.cfg.fallback
+        msg.trial_interventions = sup.trial_interventions
+        msg.trial_intervention_steps = sup.trial_steps
+        self.pub_supervisor.publish(msg)
 
     def _watchdog(self) -> None:
         """No step completed for state_timeout: the safe command, stamped with the newest

@@ -104,6 +104,10 @@ FIELDS: dict[str, tuple[str, ...]] = {
                               "length", "width"),
     "ibrl_msgs/msg/Tracking": ("trial", "step", "gap", "relative_speed", "desired_gap",
                                "gap_error"),
+    # the safety supervisor (ibrl_controller/supervisor.py)
+    "ibrl_msgs/msg/SupervisorEvent": ("trial", "step", "intervene", "takeover", "time_to_edge",
+                                      "reason", "trial_interventions",
+                                      "trial_intervention_steps"),
 }  # fmt: skip
 
 # The stack's topics and their types (docs/architecture.md); `read_bag(topics=...)` overrides.
@@ -119,10 +123,12 @@ DEFAULT_TOPICS: dict[str, str] = {
     "/clock": "rosgraph_msgs/msg/Clock",
 }
 
-# Read too by default, but never reported missing: only traffic scenarios publish them.
-TRAFFIC_TOPICS: dict[str, str] = {
+# Read too by default, but never reported missing: only traffic scenarios (/sim/traffic,
+# /sim/tracking) and an enabled safety supervisor (/ibrl/supervisor) publish them.
+OPTIONAL_TOPICS: dict[str, str] = {
     "/sim/traffic": "ibrl_msgs/msg/Traffic",
     "/sim/tracking": "ibrl_msgs/msg/Tracking",
+    "/ibrl/supervisor": "ibrl_msgs/msg/SupervisorEvent",  # only with supervisor.enabled
 }
 
 # Fields kept as Python lists (strings, variable-length arrays), not stacked into one array.
@@ -197,7 +203,7 @@ def read_bag(
 ) -> BagColumns:
     """Read the expected `topics` (topic -> type; default DEFAULT_TOPICS) from the bag folder
     `path` into columns. Topics the bag lacks are listed in `missing`, not an error."""
-    expected = dict({**DEFAULT_TOPICS, **TRAFFIC_TOPICS} if topics is None else topics)
+    expected = dict({**DEFAULT_TOPICS, **OPTIONAL_TOPICS} if topics is None else topics)
     for topic, msgtype in expected.items():
         if msgtype not in FIELDS:
             raise ValueError(f"topics[{topic!r}]: no column layout for type {msgtype!r}")
@@ -244,7 +250,7 @@ def read_bag(
             continue
         out.topics[topic] = _columns(msgtype, fields[topic], times[topic], rows[topic])
         out.counts[topic] = len(times[topic])
-    out.missing = [t for t in expected if t not in out.topics and t not in TRAFFIC_TOPICS]
+    out.missing = [t for t in expected if t not in out.topics and t not in OPTIONAL_TOPICS]
     return out
 
 

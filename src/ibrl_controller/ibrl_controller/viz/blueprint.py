@@ -75,6 +75,8 @@ def default_blueprint(
         _series(f"{N}/queue_length", "Planner queue length"),
         _series(f"{N}/model_error", "Model error"),
         _series(f"{N}/budget_used", "Budget used"),
+        _series(drive.SUPERVISOR, "Supervisor: fallback drives, time to edge [s], take-overs"),
+        rrb.TextLogView(origin=drive.SUPERVISOR_LOG, name="Supervisor take-overs"),
         grid_columns=2,
         name="Learner / planner",
     )

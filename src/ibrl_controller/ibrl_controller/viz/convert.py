@@ -16,7 +16,7 @@ import numpy as np
 import rerun as rr
 
 from ibrl_controller.viz import drive
-from ibrl_controller.viz.bagio import DEFAULT_TOPICS, TRAFFIC_TOPICS, read_bag
+from ibrl_controller.viz.bagio import DEFAULT_TOPICS, OPTIONAL_TOPICS, read_bag
 from ibrl_controller.viz.blueprint import default_blueprint, log_world_frame
 
 # What is lost from the recording when a topic is missing (for the note to the user).
@@ -29,6 +29,7 @@ SHOWS = {
     "/sim/trial_result": "trial results",
     "/ibrl/stats": "learner statistics",
     "/ibrl/planner/stats": "planner statistics",
+    "/ibrl/supervisor": "safety supervisor decisions",
     "/clock": "nothing (the clock only; header stamps give sim_time)",
     "/sim/traffic": "other vehicles",
     "/sim/tracking": "gap to the lead vehicle",
@@ -98,7 +99,7 @@ def log_columns(
     """Send every topic's columns (bagio.read_bag's `topics`) to `rec`; returns the entities.
     Topics are recognised by type, so remapped topic names work through `topics`."""
     style = style or drive.DriveStyle()
-    types = dict({**DEFAULT_TOPICS, **TRAFFIC_TOPICS} if topics is None else topics)
+    types = dict({**DEFAULT_TOPICS, **OPTIONAL_TOPICS} if topics is None else topics)
     by_type = {types[t]: c for t, c in columns.items() if t in types}
     log_world_frame(rec)
     sent: list[str] = []
@@ -132,6 +133,7 @@ def log_columns(
         ("ibrl_msgs/msg/PlannerStats", drive.send_planner),
         ("ibrl_msgs/msg/Traffic", drive.send_traffic),
         ("ibrl_msgs/msg/Tracking", drive.send_tracking),
+        ("ibrl_msgs/msg/SupervisorEvent", drive.send_supervisor),
     )
     for msgtype, send in senders:
         if msgtype in by_type:

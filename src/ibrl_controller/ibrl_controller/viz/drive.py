@@ -35,6 +35,8 @@ TRIAL_LOG = "trials/log"
 LEARNER = "learner"
 PLANNER = "planner"
 TRAFFIC = "world/traffic"  # every vehicle of a traffic scenario (docs/traffic.md)
+SUPERVISOR = "supervisor"  # the safety supervisor's decisions (ibrl_controller/supervisor.py)
+SUPERVISOR_LOG = "supervisor/log"
 
 # source field -> (entity, series name, colour) per topic kind.
 STATE_PLOTS = {
@@ -76,6 +78,12 @@ PLANNER_PLOTS = {
     "model_error": (f"{PLANNER}/model_error", "model error (RMS)", (214, 39, 40)),
     "budget_used": (f"{PLANNER}/budget_used", "budget used", (44, 160, 44)),
 }
+SUPERVISOR_PLOTS = {
+    "intervene": (f"{SUPERVISOR}/intervene", "fallback drives (1)", (214, 39, 40)),
+    "time_to_edge": (f"{SUPERVISOR}/time_to_edge", "time to edge [s]", (31, 119, 180)),
+    "trial_interventions": (f"{SUPERVISOR}/trial_interventions", "interventions this trial",
+                            (255, 127, 14)),
+}  # fmt: skip
 
 TRACKING_PLOTS = {
     "gap": (f"{PLOTS}/tracking/gap", "gap to lead [m]", (31, 119, 180)),
@@ -391,6 +399,32 @@ def send_learner(rec: rr.RecordingStream, cols: Mapping[str, np.ndarray]) -> lis
     return send_scalars(rec, derived, LEARNER_PLOTS)
 
 
+def send_supervisor(rec: rr.RecordingStream, cols: Mapping) -> list[str]:
+    """Supervisor decisions: whether the fallback drove, the predicted time to the road edge
+    (capped for the plot's scale) and the take-overs so far, plus a WARN line per take-over
+    saying why."""
+    n = len(cols.get("sim_time", ()))
+    if n == 0:
+        return []
+    derived = dict(cols)
+    if "time_to_edge" in cols:
+        derived["time_to_edge"] = np.minimum(np.asarray(cols["time_to_edge"], float), 10.0)
+    sent = send_scalars(rec, derived, SUPERVISOR_PLOTS)
+    take = np.flatnonzero(np.asarray(cols.get("takeover", np.zeros(n)), dtype=bool))
+    if len(take):
+        times = {k: np.asarray(cols[k])[take] for k in ("sim_time", "trial") if k in cols}
+        trial = times.get("trial", np.full(len(take), -1))
+        lines = [f"trial {int(k)}: fallback takes over, {cols['reason'][i]}"
+                 for k, i in zip(trial, take, strict=True)]  # fmt: skip
+        rec.send_columns(
+            SUPERVISOR_LOG,
+            indexes=indexes(times),
+            columns=rr.TextLog.columns(text=lines, level=["WARN"] * len(take)),
+        )
+        sent.append(SUPERVISOR_LOG)
+    return sent
+
+
 def send_planner(rec: rr.RecordingStream, cols: Mapping[str, np.ndarray]) -> list[str]:
     """Planner statistics: updates, queue length, model error, budget used."""
     return send_scalars(rec, cols, PLANNER_PLOTS)
@@ -441,4 +475,5 @@ ALL_PLOTS = (
     TRIAL_PLOTS,
     LEARNER_PLOTS,
     PLANNER_PLOTS,
+    SUPERVISOR_PLOTS,
 )

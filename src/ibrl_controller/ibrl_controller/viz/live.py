@@ -238,6 +238,10 @@ class LiveViz:
         self._planner = _Buffer(
             ("sim_time", "updates", "queue_length", "model_error", "budget_used")
         )
+        self._supervisor = _Buffer(
+            ("sim_time", "trial", "intervene", "takeover", "time_to_edge", "reason",
+             "trial_interventions")
+        )  # fmt: skip
         self._last_flush = time.monotonic()
         self.steps_logged = 0
         self.flushes = 0
@@ -307,6 +311,21 @@ class LiveViz:
     ) -> None:
         """Planner statistics (as PlannerStats)."""
         self._planner.append(sim_time, updates, queue_length, model_error, budget_used)
+
+    def log_supervisor(
+        self,
+        sim_time: float,
+        trial: int,
+        *,
+        intervene: bool,
+        takeover: bool,
+        time_to_edge: float,
+        reason: str,
+        trial_interventions: int,
+    ) -> None:
+        """A safety-supervisor decision (as SupervisorEvent)."""
+        self._supervisor.append(sim_time, trial, float(intervene), takeover, time_to_edge,
+                                reason, trial_interventions)  # fmt: skip
 
     # -- per trial and occasional -----------------------------------------------------------
 
@@ -386,6 +405,7 @@ class LiveViz:
             (self._trials, drive.send_trials),
             (self._learner, drive.send_learner),
             (self._planner, drive.send_planner),
+            (self._supervisor, drive.send_supervisor),
         ):
             if len(buf):
                 send(rec, buf.take())

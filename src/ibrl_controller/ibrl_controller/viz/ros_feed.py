@@ -20,6 +20,7 @@ from ibrl_msgs.msg import (
     PlannerStats,
     Reward,
     Road,
+    SupervisorEvent,
     Traffic,
     TrialResult,
     VehicleState,
@@ -46,6 +47,7 @@ class LiveFeed:
         sub(LearnerStats, "/ibrl/stats", self._on_learner, STATE_QOS)
         sub(PlannerStats, "/ibrl/planner/stats", self._on_planner, STATE_QOS)
         sub(Traffic, "/sim/traffic", self._on_traffic, STATE_QOS)
+        sub(SupervisorEvent, "/ibrl/supervisor", self._on_supervisor, STATE_QOS)
 
     def _on_road(self, msg: Road) -> None:
         xy = lambda xs, ys: np.column_stack([np.asarray(xs), np.asarray(ys)])  # noqa: E731
@@ -73,6 +75,12 @@ class LiveFeed:
         for k in ("x", "y", "heading", "length", "width"):
             cols[k] = [np.asarray(getattr(msg, k), dtype=np.float64)]
         drive.send_traffic(self.viz.rec, cols)
+
+    def _on_supervisor(self, msg: SupervisorEvent) -> None:
+        self.viz.log_supervisor(_t(msg.header), msg.trial, intervene=msg.intervene,
+                                takeover=msg.takeover, time_to_edge=msg.time_to_edge,
+                                reason=msg.reason,
+                                trial_interventions=msg.trial_interventions)  # fmt: skip
 
     def _on_trial(self, msg: TrialResult) -> None:
         self.viz.log_trial(msg.trial, _t(msg.header), msg.total_reward, msg.termination_reason,
