@@ -103,3 +103,16 @@ def test_the_rerun_view_shows_each_takeover_and_why():
             "trial_interventions": np.array([0, 1, 1])}  # fmt: skip
     sent = drive.send_supervisor(rec, cols)
     assert drive.SUPERVISOR_LOG in sent and f"{drive.SUPERVISOR}/intervene" in sent
+
+
+def test_demonstration_trials_are_driven_by_the_fallback_and_learned_from():
+    cfg = ControllerConfig(features=LANE_FEATURES, seed=1,
+                           supervisor=SupervisorConfig(demonstration_trials=2))  # fmt: skip
+    core = ControllerCore(cfg)
+    trials = _trials(core, 3)
+    sup = core.supervisor
+    demo_steps = trials[0].steps + trials[1].steps
+    assert all(s.termination_reason == "timeout" for s in trials[:2])  # the lane keeper drove
+    assert sup.total_interventions == 0  # demonstrations are no take-overs (no penalty)
+    assert sup.total_steps == demo_steps  # not enabled: nothing after the demonstrations
+    assert core.learner.q.count > 0 and core.learner.t > demo_steps

@@ -142,7 +142,9 @@ class ControllerCore:
         self.last_state: np.ndarray | None = None
         self.last_action: np.ndarray | None = None
         self.last_command = (0.0, 0.0)
-        self.supervisor = SafetySupervisor(config.supervisor) if config.supervisor.enabled else None
+        sup = config.supervisor
+        wanted = sup.enabled or sup.demonstration_trials > 0
+        self.supervisor = SafetySupervisor(sup) if wanted else None
         self.last_decision: Decision | None = None  # the supervisor's, this step
         self.lane_keeper = None
         if config.steering == "handcoded":

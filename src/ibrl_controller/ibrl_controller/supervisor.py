@@ -10,6 +10,8 @@ lets the learner learn from the fallback's steps (off-policy: the executed actio
 the target bootstraps on the greedy action) and, when `intervention_penalty` < 0, from the
 take-over itself (the penalty is added to the reward of the step that led to it, the
 intervention being the signal, as a safety driver's is in Kendall et al. 2018).
+With `demonstration_trials` N > 0 the fallback drives the first N trials whole and the
+learner learns from them off-policy (learning from demonstration, Smart & Kaelbling 2000).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ class SupervisorConfig:
     release_horizon: float = 2.0  # [s] hand back once no departure is predicted within this
     edge_margin: float = 0.5  # [m] the "edge" is this far inside road_half_width
     intervention_penalty: float = -1.0  # added to the learner's reward at a take-over (<= 0)
+    demonstration_trials: int = 0  # the fallback drives the first N trials whole (enabled or not)
 
     def __post_init__(self) -> None:
         if not isinstance(self.enabled, bool):
@@ -44,6 +47,9 @@ class SupervisorConfig:
             raise ValueError("supervisor: need 0 < horizon <= release_horizon")
         if self.edge_margin < 0.0:
             raise ValueError("supervisor.edge_margin must be >= 0")
+        n = self.demonstration_trials
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise ValueError(f"supervisor.demonstration_trials={n!r}: must be an integer >= 0")
         if self.intervention_penalty > 0.0:
             raise ValueError("supervisor.intervention_penalty must be <= 0 (a penalty)")
 
@@ -94,19 +100,32 @@ class SafetySupervisor:
     def __init__(self, config: SupervisorConfig):
         self.cfg = config
         self.fallback = make_fallback(config.fallback)
+        self.trials_begun = 0
         self.active = False
         self.trial_interventions = 0  # take-overs in this trial
         self.trial_steps = 0  # steps the fallback drove in this trial
         self.total_interventions = 0
         self.total_steps = 0
 
+    @property
+    def demonstrating(self) -> bool:
+        """The fallback drives this whole trial (one of the first demonstration_trials)."""
+        return 0 < self.trials_begun <= self.cfg.demonstration_trials
+
     def begin_trial(self) -> None:
+        self.trials_begun += 1
         self.active = False
         self.trial_interventions = self.trial_steps = 0
 
     def decide(self, obs) -> Decision:
         edge = obs.road_half_width - self.cfg.edge_margin
         tte = time_to_edge(obs.lateral_offset, lateral_rate(obs), edge)
+        if self.demonstrating:  # learning from demonstration: no take-over, no penalty
+            self.trial_steps += 1
+            self.total_steps += 1
+            return Decision(True, False, tte, "demonstration")
+        if not self.cfg.enabled:
+            return Decision(False, False, tte, "")
         takeover = not self.active and tte < self.cfg.horizon
         if takeover:
             self.active = True
