@@ -48,6 +48,17 @@ def test_train(trained):
     assert config["mode"] == "headless" and config["controller"]["mode"] == "learn"
 
 
+def test_train_with_the_supervisor(tmp_path, capsys):
+    args = ["train", "--trials", "2", "--trial-time", "3", "--runs-dir", str(tmp_path),
+            "--supervisor", "-p", "supervisor.demonstration_trials=1"]  # fmt: skip
+    assert cli.main(args) == 0
+    assert "supervisor:" in capsys.readouterr().err
+    import json
+
+    summary = json.loads((only_run_dir(tmp_path) / "summary.json").read_text())
+    assert summary["supervisor"]["fallback_steps"] >= 30  # the demonstration trial at least
+
+
 def test_eval(trained, capsys):
     ckpt = str(trained / "learner.npz")
     args = ["eval", ckpt, "--tracks", "oval", "--speeds", "25", "--trials", "1",
@@ -79,13 +90,18 @@ def test_bad_exported_domain_is_refused_in_one_line(tmp_path, capsys, monkeypatc
 def test_run_through_ros(tmp_path):
     runs, bags = tmp_path / "runs", tmp_path / "bags"
     args = ["run", "--trials", "2", "--trial-time", "2", "--runs-dir", str(runs),
-            "--bags-dir", str(bags), "--timeout", "120"]  # fmt: skip
+            "--bags-dir", str(bags), "--timeout", "120", "--supervisor"]  # fmt: skip
     assert cli.main(args) == 0
     run_dir = only_run_dir(runs)
     config = check_run_folder(run_dir, 2)
-    assert config["mode"] == "ros"
+    assert config["mode"] == "ros" and config["controller"]["supervisor"]["enabled"]
     bag = bags / run_dir.name
     assert (bag / "metadata.yaml").is_file() and list(bag.glob("*.mcap"))
+    # --supervisor: its decisions are in the bag, one per step, counted in the summary
+    import json
+
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["supervisor"]["steps"] > 0
 
 
 @pytest.mark.ros

@@ -111,6 +111,9 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--planner-config", default=str(DEFAULT_PLANNER_CONFIG))
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a controller parameter, e.g. -p learner.gamma=0.95")  # fmt: skip
+    p.add_argument("--supervisor", action="store_true",
+                   help="learn with the safety supervisor (-p supervisor.enabled=true; "
+                   "docs/supervisor.md)")  # fmt: skip
 
 
 def _add_stack_args(p: argparse.ArgumentParser) -> None:
@@ -183,7 +186,7 @@ def cmd_train(args) -> int:
     from ibrl_controller.learner import IBRLLearner
     from ibrl_controller.training import train
 
-    config = load_controller_config(args.config, parse_overrides(args.param))
+    config = load_controller_config(args.config, controller_overrides(args))
     config.seed = args.seed
     schedule = TrialSchedule.of(args.tracks, args.speeds, args.order, args.seed)
     sim_config = SimConfig(
@@ -216,7 +219,14 @@ def cmd_train(args) -> int:
 
         train(Simulator(sim_config), agent, schedule, args.trials, on_trial=on_trial)
     core.learner.save(run_dir / "learner.npz")
-    finish_run(run_dir, rows, sim_config, args.tracks, args.speeds)
+    sup = core.supervisor
+    extra = {} if sup is None else {"supervisor": {"interventions": sup.total_interventions,
+                                                   "fallback_steps": sup.total_steps}}  # fmt: skip
+    finish_run(run_dir, rows, sim_config, args.tracks, args.speeds, extra)
+    if sup is not None:
+        steps = sum(r["steps"] for r in rows)
+        console.print(f"  supervisor: {sup.total_interventions} take-overs, the fallback drove "
+                      f"{sup.total_steps} of {steps} steps")  # fmt: skip
     return 0
 
 
@@ -242,6 +252,31 @@ def finish_run(run_dir: Path, rows: list[dict], sim_config, tracks, speeds,
         f"  learning curve: {run_dir / 'learning_curve.png'}"
     )
     return summary
+
+
+def controller_overrides(args) -> dict:
+    """The controller parameter overrides of `-p` and `--supervisor`."""
+    overrides = parse_overrides(args.param)
+    if getattr(args, "supervisor", False):
+        overrides["supervisor.enabled"] = True
+    return overrides
+
+
+def supervisor_summary(bag: Path) -> dict:
+    """Take-overs and fallback steps, from the /ibrl/supervisor messages of a bag ({} if none)."""
+    from ibrl_controller.bag.reader import BagError, open_bag
+
+    counts = {"interventions": 0, "fallback_steps": 0, "steps": 0}
+    try:
+        with open_bag(bag) as reader:
+            for _, msg in reader.decoded(["/ibrl/supervisor"]):
+                counts["interventions"] += int(msg.takeover)
+                counts["fallback_steps"] += int(msg.intervene)
+                counts["steps"] += 1
+    except (BagError, OSError) as exc:
+        console.print(f"[yellow]  supervisor decisions unreadable: {exc}")
+        return {}
+    return counts if counts["steps"] else {}
 
 
 def planner_summary(bag: Path) -> dict:
@@ -283,7 +318,7 @@ def cmd_run(args) -> int:
     from ibrl_controller.controller import load_controller_config
     from ibrl_controller.ros_isolation import user_domain_id
 
-    overrides = parse_overrides(args.param)
+    overrides = controller_overrides(args)
     config = load_controller_config(args.config, overrides)  # fails early on a bad value
     user_domain_id()  # ... and on a bad exported ROS_DOMAIN_ID
     _check_params_file(args.sim_config)  # ... and on a simulator file that does not parse
@@ -294,8 +329,14 @@ def cmd_run(args) -> int:
     run_folder.write_config(run_dir, controller=config, simulator=sim_config, mode="ros",
                             bag=str(Path(args.bags_dir) / bag_name))  # fmt: skip
     rows, ok = run_stack(args, overrides, run_dir, bag_name)
+    supervised = args.record and config.supervisor.enabled
+    extra = {"supervisor": supervisor_summary(Path(args.bags_dir) / bag_name)} if supervised else {}
     if rows:
-        finish_run(run_dir, rows, sim_config, args.tracks, args.speeds)
+        finish_run(run_dir, rows, sim_config, args.tracks, args.speeds, extra)
+    if extra.get("supervisor"):
+        sup = extra["supervisor"]
+        console.print(f"  supervisor: {sup['interventions']} take-overs, the fallback drove "
+                      f"{sup['fallback_steps']} of {sup['steps']} steps")  # fmt: skip
     if args.record:
         console.print(f"  bag: {Path(args.bags_dir) / bag_name}")
     return 0 if ok else 1
