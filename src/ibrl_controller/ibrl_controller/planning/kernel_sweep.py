@@ -41,8 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ibrl_controller.learner._jit import njit
-from ibrl_controller.learner.kernel import table_value
+from ibrl_controller.learner.planning_api import PlanningLearner, njit, table_value
 
 from .propagation import target_bounds
 
@@ -141,7 +140,7 @@ def deltas_reference(rows, reward, term, nb_ids, nb_w, nb_birth, qtab, t, code, 
 class KernelSweep:
     """The batched sweep over a QFunction `q`, its DBN `model` and the learner (alpha, gamma)."""
 
-    def __init__(self, learner, model, batch_size: int = 256, refreshes: int = 8,
+    def __init__(self, learner: PlanningLearner, model, batch_size: int = 256, refreshes: int = 8,
                  refresh_every: int = 20, stale_distance: float = 0.25,
                  require_support: bool = True, alpha_scale: float = 1.0,
                  alpha_max: float = 0.5, outcomes: str = "model") -> None:  # fmt: skip

@@ -18,7 +18,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..learner.q_function import ABSURD
+from ..learner.planning_api import ABSURD, PlanningLearner
 from .budget import Budget, BudgetConfig
 from .dbn import DBNModel
 from .kernel_sweep import OUTCOMES, KernelSweep
@@ -206,7 +206,7 @@ class Planner:
 
     def __init__(
         self,
-        learner,
+        learner: PlanningLearner,
         model: DBNModel,
         strategy: str = "prioritized_sweeping",
         budget: Budget | BudgetConfig | None = None,
@@ -248,20 +248,17 @@ class Planner:
         self._warned_at = -np.inf
 
     @classmethod
-    def build(cls, learner, config: PlannerConfig | None = None, state_names=None,
-              action_names=None, state_scale=None, clock=time.perf_counter) -> Planner:  # fmt: skip
-        """A planner with a fresh DBN for the learner's dims (names default to the
-        controller's features and the steering action)."""
-        from ibrl_controller.controller import LANE_FEATURES
-
+    def build(cls, learner: PlanningLearner, config: PlannerConfig | None = None,
+              state_names=None, action_names=None, state_scale=None,
+              clock=time.perf_counter) -> Planner:  # fmt: skip
+        """A planner with a fresh DBN for the learner's dims. The structure's lines name state
+        variables (the controller's features: `state_names`); without names they are s0, s1,
+        ..., so only the full linear model applies. Actions default to steering (and
+        acceleration)."""
         cfg = config or PlannerConfig()
         q = learner.q
         if state_names is None:
-            state_names = (
-                LANE_FEATURES
-                if q.state_dim == len(LANE_FEATURES)
-                else [f"s{i}" for i in range(q.state_dim)]
-            )
+            state_names = [f"s{i}" for i in range(q.state_dim)]
         action_names = action_names or default_action_names(q.action_dim)
         model = make_model(cfg, state_names, action_names, state_scale)
         return cls(learner, model, cfg.strategy, cfg.budget(), cfg, clock)

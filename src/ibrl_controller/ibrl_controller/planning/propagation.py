@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ibrl_controller.learner.q_function import return_range
+from ibrl_controller.learner.planning_api import PlanningLearner, return_range
 
 
 def target_bounds(model, gamma: float) -> tuple[float, float]:
@@ -46,8 +46,8 @@ class Backup:
 
 
 class ValuePropagation:
-    def __init__(self, learner, model, alpha_scale: float = 0.5, alpha_max: float = 0.5,
-                 require_support: bool = True) -> None:  # fmt: skip
+    def __init__(self, learner: PlanningLearner, model, alpha_scale: float = 0.5,
+                 alpha_max: float = 0.5, require_support: bool = True) -> None:  # fmt: skip
         if not 0.0 < alpha_scale <= 1.0:
             raise ValueError(f"alpha_scale={alpha_scale}: must be in (0, 1]")
         if not 0.0 < alpha_max <= 1.0:

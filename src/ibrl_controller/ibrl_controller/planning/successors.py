@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ibrl_controller.learner.planning_api import PlanningQ
+
 
 @dataclass
 class _Shard:
@@ -36,7 +38,9 @@ class _Shard:
 
 
 class SuccessorIndex:
-    def __init__(self, q, model, refresh_every: int = 20, shard_size: int = 4096) -> None:
+    def __init__(
+        self, q: PlanningQ, model, refresh_every: int = 20, shard_size: int = 4096
+    ) -> None:
         self.q, self.model = q, model
         self.refresh_every = max(1, int(refresh_every))
         self.shard_size = max(1, int(shard_size))
