@@ -14,6 +14,9 @@ With SimConfig.scenario set (opt-in; docs/traffic.md) the car shares a multi-lan
 lead vehicle and IDM traffic: each Observation carries its gap to the lead (`tracking`), the
 reward adds the tracking term, and a collision ends the trial ('collision', its penalty), as
 does falling too far behind the lead ('lost_lead').
+
+What a step rewards and what ends a trial is the simulator's task (`task`, hooks called around
+the dynamics): `task.LaneFollowing`, or `traffic.tracking.VehicleTracking` for a scenario.
 """
 
 from __future__ import annotations
@@ -31,10 +34,19 @@ from highway_sim.config import (
     simple_params,
 )
 from highway_sim.dynamics import DYNAMICS_NAMES, ComplexParams, make_dynamics
-from highway_sim.task import TrialStats, TrialSummary, lane_reward
+from highway_sim.task import (  # noqa: F401  (the reasons are re-exported)
+    REASON_COLLISION,
+    REASON_LOST_LEAD,
+    REASON_OFF_ROAD,
+    REASON_RESET,
+    REASON_TIMEOUT,
+    LaneFollowing,
+    TrialStats,
+    TrialSummary,
+)
 from highway_sim.track import Track
 from highway_sim.track_library import resolve_track
-from highway_sim.traffic.tracking import TrackingObservation, TrackingStats, tracking_reward
+from highway_sim.traffic.tracking import TrackingObservation, TrackingStats
 
 __all__ = [
     "Observation",
@@ -46,9 +58,6 @@ __all__ = [
     "sim_config_from_params",
 ]
 
-REASON_TIMEOUT, REASON_OFF_ROAD, REASON_RESET = "timeout", "off_road", "reset"
-REASON_COLLISION = "collision"  # traffic scenarios only (docs/traffic.md)
-REASON_LOST_LEAD = "lost_lead"  # traffic scenarios only: fell max_gap_error behind the lead
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,12 +121,11 @@ class Simulator:
             else ComplexParams()
         )
         self.track = self._get_track(self.config.track)
-        self.traffic = None
-        self.tracking_stats: TrackingStats | None = None
+        self.task = LaneFollowing(self.config)  # reward, termination, observation extras
         if self.scenario is not None:
-            from highway_sim.traffic.world import TrafficWorld
+            from highway_sim.traffic.tracking import VehicleTracking
 
-            self.traffic = TrafficWorld(self.scenario, self.track)
+            self.task = VehicleTracking(self.config, self.scenario, self.track)
         self.dynamics = make_dynamics(self.config.dynamics, self._params(self.config.dynamics))
         self.speed = self.config.speed
         self.trial = -1
@@ -139,6 +147,16 @@ class Simulator:
         if self._obs is None:
             raise RuntimeError("Simulator: call reset() first")
         return self._obs
+
+    @property
+    def traffic(self):
+        """The other vehicles (traffic.world.TrafficWorld) of a traffic scenario, else None."""
+        return getattr(self.task, "world", None)
+
+    @property
+    def tracking_stats(self) -> TrackingStats | None:
+        """The running trial's gap statistics (traffic scenarios), else None."""
+        return getattr(self.task, "stats", None)
 
     @property
     def wheelbase(self) -> float:
@@ -220,12 +238,7 @@ class Simulator:
         self._stats = TrialStats(
             self.trial, tr.name, self.dynamics.name, self.speed, trial_seed, cfg.dt
         )
-        tracking = None
-        if self.traffic is not None:
-            self.traffic.reset(proj.s)
-            self.tracking_stats = TrackingStats()
-            tracking = self.traffic.observe(proj.s, st.speed)
-        self._obs = self._observe(st, proj, tracking)
+        self._obs = self._observe(st, proj, self.task.begin_trial(proj.s, st.speed))
         self.active = True
 
     def _observe(self, st, proj, tracking: TrackingObservation | None = None) -> Observation:
@@ -276,8 +289,7 @@ class Simulator:
             raise RuntimeError("Simulator.step: no running trial; call reset()")
         steering, acceleration, clamped = self.clamp(float(steering), float(acceleration))
         cfg, tr = self.config, self.track
-        if self.traffic is not None:  # from the state at the step's start, like the car
-            self.traffic.step(cfg.dt, self._s, self.dynamics.state.speed)
+        self.task.before_dynamics(cfg.dt, self._s, self.dynamics.state.speed)
         self.dynamics.step(steering, acceleration, cfg.dt)
         st = self.dynamics.state
         proj = tr.project(st.x, st.y, s_hint=self._s, heading=st.heading)
@@ -287,25 +299,11 @@ class Simulator:
         self._s = proj.s
         self._step += 1
         y, e = proj.lateral_offset, proj.heading_error
-        reason, tracking = None, None
-        if self.traffic is not None:
-            tracking = self.traffic.observe(proj.s, st.speed)
-            self.tracking_stats.add(tracking, st.acceleration)
-        if abs(y) > cfg.road_half_width:
-            reward, reason = cfg.off_road_penalty, REASON_OFF_ROAD
-        elif self.traffic is not None and self.traffic.collides(proj.s, y):
-            reward, reason = self.scenario.tracking.collision_penalty, REASON_COLLISION
-            self.tracking_stats.collided = True
-        elif tracking is not None and tracking.gap_error > self.scenario.tracking.max_gap_error:
-            reward, reason = self.scenario.tracking.lost_penalty, REASON_LOST_LEAD
-            self.tracking_stats.lost = True
-        else:
-            reward = lane_reward(y, e, cfg.dt, cfg.heading_weight)
-            if tracking is not None:  # docs/traffic.md: r = r_tracking + r_lane
-                reward += tracking_reward(self.scenario.tracking, tracking, st.acceleration,
-                                          cfg.dt)  # fmt: skip
-            if self._step >= self._max_steps or (not tr.closed and proj.s >= tr.length):
-                reason = REASON_TIMEOUT
+        score = self.task.score(y, e, proj.s, st.speed, st.acceleration)
+        reward, reason, tracking = score.reward, score.reason, score.extra
+        out_of_road = not tr.closed and proj.s >= tr.length  # an open track ran out
+        if reason is None and (self._step >= self._max_steps or out_of_road):
+            reason = REASON_TIMEOUT
         self._stats.add(reward, y, ds)
         obs = self._obs = self._observe(st, proj, tracking)
         summary = None

@@ -70,3 +70,42 @@ class TrialStats:
             self.distance,
             self.seed,
         )
+
+
+# ----------------------------------------------------------------------------------------------
+# Task hooks: what a trial rewards, what ends it and what its observation adds (HighwayEnv's
+# task/environment split). The simulator calls them around the vehicle dynamics each step.
+# ----------------------------------------------------------------------------------------------
+REASON_TIMEOUT, REASON_OFF_ROAD, REASON_RESET = "timeout", "off_road", "reset"
+REASON_COLLISION = "collision"  # traffic scenarios only (docs/traffic.md)
+REASON_LOST_LEAD = "lost_lead"  # traffic scenarios only: fell max_gap_error behind the lead
+
+
+@dataclass(frozen=True)
+class StepScore:
+    """A step's reward, the reason it ends the trial (None: it goes on) and the observation's
+    task-specific part (vehicle tracking: the gap to the lead)."""
+
+    reward: float
+    reason: str | None
+    extra: object = None
+
+
+class LaneFollowing:
+    """Section 3's task: the quadratic lane reward; leaving the road ends the trial."""
+
+    def __init__(self, config) -> None:
+        self.cfg = config  # SimConfig: dt, heading_weight, road_half_width, off_road_penalty
+
+    def begin_trial(self, s: float, speed: float):
+        """The observation's task part at the start of a trial (none here)."""
+        return None
+
+    def before_dynamics(self, dt: float, s: float, speed: float) -> None:
+        """Called before the car moves (other vehicles move from the same instant)."""
+
+    def score(self, y: float, e: float, s: float, speed: float, acceleration: float) -> StepScore:
+        cfg = self.cfg
+        if abs(y) > cfg.road_half_width:
+            return StepScore(cfg.off_road_penalty, REASON_OFF_ROAD)
+        return StepScore(lane_reward(y, e, cfg.dt, cfg.heading_weight), None)

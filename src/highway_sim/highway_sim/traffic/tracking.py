@@ -102,3 +102,44 @@ class TrackingStats:
     @property
     def rms_acceleration(self) -> float:
         return math.sqrt(self.sum_sq_acceleration / self.steps) if self.steps else 0.0
+
+
+class VehicleTracking:
+    """The vehicle-tracking task (docs/traffic.md) as simulator hooks: the lane task plus a
+    lead vehicle and IDM traffic. Reward r_lane + r_tracking; a collision or falling
+    max_gap_error behind the lead ends the trial; the observation carries the gap."""
+
+    def __init__(self, config, scenario, track) -> None:
+        from highway_sim.task import LaneFollowing
+        from highway_sim.traffic.world import TrafficWorld
+
+        self.lane = LaneFollowing(config)
+        self.tracking = scenario.tracking
+        self.world = TrafficWorld(scenario, track)
+        self.stats = TrackingStats()
+
+    def begin_trial(self, s: float, speed: float) -> TrackingObservation:
+        self.world.reset(s)
+        self.stats = TrackingStats()
+        return self.world.observe(s, speed)
+
+    def before_dynamics(self, dt: float, s: float, speed: float) -> None:
+        self.world.step(dt, s, speed)  # from the state at the step's start, like the car
+
+    def score(self, y: float, e: float, s: float, speed: float, acceleration: float):
+        from highway_sim.task import REASON_COLLISION, REASON_LOST_LEAD, StepScore
+
+        gap = self.world.observe(s, speed)
+        self.stats.add(gap, acceleration)
+        lane = self.lane.score(y, e, s, speed, acceleration)
+        if lane.reason is not None:  # off the road
+            return StepScore(lane.reward, lane.reason, gap)
+        if self.world.collides(s, y):
+            self.stats.collided = True
+            return StepScore(self.tracking.collision_penalty, REASON_COLLISION, gap)
+        if gap.gap_error > self.tracking.max_gap_error:
+            self.stats.lost = True
+            return StepScore(self.tracking.lost_penalty, REASON_LOST_LEAD, gap)
+        reward = lane.reward + tracking_reward(self.tracking, gap, acceleration,
+                                               self.lane.cfg.dt)  # fmt: skip
+        return StepScore(reward, None, gap)
