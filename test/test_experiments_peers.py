@@ -9,6 +9,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 EXP = ROOT / "bench" / "experiments"
 
@@ -107,3 +110,25 @@ def test_peers_schedule_trains_and_evaluates_on_every_figure4_cell():
     one = peers.greedy_cost(args, peers.f4._handcoded(), args.cells[:1])[0]
     nine = peers.greedy_cost(args, peers.f4._handcoded(), args.cells)[0]
     assert nine > one > 0.0
+
+
+def test_sac_in_the_controllers_space_sees_and_acts_like_ibrl():
+    """--sb3-space controller with the lane_rate file: SAC observes the controller's scaled
+    features (y, dy/dt) and its action, a lateral acceleration, is turned into a tyre angle by
+    the controller's own conversion, in training (the env wrapper) and in evaluation (SB3Agent)."""
+    import peers
+
+    argv = ["--part", "learners", "--smoke", "--learners", "sac", "--sb3-space", "controller",
+            "--config", str(ROOT / "config" / "ibrl_lane_rate.yaml")]  # fmt: skip
+    args = peers.learner_args(peers.f4.resolve_configs(peers.parse_args(argv)))
+    args.trial_time = 2.0
+    space = peers.ControllerSpace(args.controller_params)
+    env = peers.controller_space_env(peers.scaled_env("oval", 25.0, 2.0), space)
+    obs, _ = env.reset(seed=1)
+    raw = env.unwrapped.sim.observation
+    assert obs.shape == (2,) and np.allclose(obs, space.core.features(raw) / [2.0, 1.0])
+    expected = space.core.command_from_action(raw, np.array([8.0]))[0]  # full right
+    env.step(np.array([1.0], np.float32))
+    assert env.unwrapped.sim.observation.steering_angle == pytest.approx(expected, abs=1e-9)
+    out = peers.learner_job("sac", 0, args)
+    assert out["curve"][-1]["steps"] >= 400 and math.isfinite(out["curve"][-1]["cost"])

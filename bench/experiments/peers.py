@@ -353,12 +353,68 @@ def scaled_env(track: str, speed: float, trial_time: float, schedule=None):
     return ScaledObs(base)
 
 
+class ControllerSpace:
+    """The IBRL controller's observation and action for an SB3 learner (`--sb3-space
+    controller`): its state features scaled by their nominal ranges, and its action box mapped
+    from [-1, 1] and turned into a steering command by the controller's own conversion (the
+    feed-forward, a lateral-acceleration action's inverse model), so SAC sees exactly what IBRL
+    sees and acts in the same units."""
+
+    def __init__(self, controller_params: dict):
+        from ibrl_controller.controller import ControllerCore, controller_config_from_params
+
+        self.core = ControllerCore(controller_config_from_params(dict(controller_params)))
+        lo, hi = self.core.features.nominal_ranges()
+        self.centre, self.scale = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        self.action_lo, self.action_hi = self.core.action_box()
+
+    def observation(self, obs) -> np.ndarray:
+        return ((self.core.features(obs) - self.centre) / self.scale).astype(np.float32)
+
+    def steering(self, obs, a) -> float:
+        u = np.clip(np.asarray(a, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        action = self.action_lo + 0.5 * (u + 1.0) * (self.action_hi - self.action_lo)
+        return self.core.command_from_action(obs, action)[0]
+
+
+def controller_space_env(env, space: ControllerSpace):
+    """`env` (scaled_env) observed and driven in the controller's space (ControllerSpace)."""
+    import gymnasium as gym
+    from gymnasium import spaces
+
+    class InControllerSpace(gym.Wrapper):
+        def __init__(self, inner):
+            super().__init__(inner)
+            n = len(space.core.features)
+            self.observation_space = spaces.Box(-100.0, 100.0, shape=(n,), dtype=np.float32)
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(len(space.action_lo),),
+                                           dtype=np.float32)  # fmt: skip
+
+        def _raw(self):
+            return self.env.unwrapped.sim.observation
+
+        def reset(self, **kw):
+            _, info = self.env.reset(**kw)
+            return space.observation(self._raw()), info
+
+        def step(self, a):
+            max_steering = self.env.unwrapped.config.max_steering
+            steering = space.steering(self._raw(), a) / max_steering
+            _, r, terminated, truncated, info = self.env.step(np.array([steering], np.float32))
+            return space.observation(self._raw()), r, terminated, truncated, info
+
+    return InControllerSpace(env)
+
+
 class SB3Agent:
     """A stable-baselines3 policy with ControllerCore's begin_trial/step interface, greedy
-    (deterministic) actions, the env's own action mapping and speed P controller."""
+    (deterministic) actions, the env's own action mapping and speed P controller (or, with a
+    ControllerSpace, the controller's observation and action)."""
 
-    def __init__(self, model, max_steering: float = 0.15, speed_gain: float = 1.0):
+    def __init__(self, model, max_steering: float = 0.15, speed_gain: float = 1.0,
+                 space: ControllerSpace | None = None):  # fmt: skip
         self.model, self.max_steering, self.speed_gain = model, max_steering, speed_gain
+        self.space = space
 
     def begin_trial(self) -> None:
         pass
@@ -368,9 +424,14 @@ class SB3Agent:
 
         if terminal:
             return 0.0, 0.0
-        x = (observation_vector(obs) / OBS_SCALE).astype(np.float32)
-        a, _ = self.model.predict(x, deterministic=True)
-        steering = float(np.clip(a[0], -1.0, 1.0)) * self.max_steering
+        if self.space is not None:
+            a, _ = self.model.predict(self.space.observation(obs), deterministic=True)
+            steering = self.space.steering(obs, a)
+        else:
+            x = (observation_vector(obs) / OBS_SCALE).astype(np.float32)
+            a, _ = self.model.predict(x, deterministic=True)
+            steering = float(np.clip(a[0], -1.0, 1.0)) * self.max_steering
+        steering = float(np.clip(steering, -self.max_steering, self.max_steering))
         return steering, self.speed_gain * (obs.target_speed - obs.speed)
 
 
@@ -393,7 +454,9 @@ def make_sb3(algo: str, env, seed: int, buffer_size: int | None = None):
 class SB3Run:
     """Train in chunks of environment steps; count steps and this process's CPU time."""
 
-    def __init__(self, algo: str, seed: int, env, buffer_size: int | None = None):
+    def __init__(self, algo: str, seed: int, env, buffer_size: int | None = None,
+                 space: ControllerSpace | None = None):  # fmt: skip
+        self.space = space
         self.model = make_sb3(algo, env, seed, buffer_size)
         self.steps, self.cpu, self.wall, self.episodes = 0, 0.0, 0.0, []
 
@@ -409,7 +472,7 @@ class SB3Run:
         self.steps = int(self.model.num_timesteps)
 
     def agent(self):
-        return SB3Agent(self.model)
+        return SB3Agent(self.model, space=self.space)
 
 
 class IBRLRun:
@@ -495,7 +558,11 @@ def learner_job(name: str, seed: int, args, checkpoint=None) -> dict:
         extra = dict(instances=int(run.core.learner.q.count), episodes=run.episodes)
     else:
         track, speed = cells[0]
-        run = SB3Run(name, seed, scaled_env(track, speed, args.trial_time, schedule))
+        env = scaled_env(track, speed, args.trial_time, schedule)
+        space = ControllerSpace(args.controller_params) if args.sb3_space == "controller" else None
+        if space is not None:
+            env = controller_space_env(env, space)
+        run = SB3Run(name, seed, env, space=space)
         curve = [evaluation(run)]
         while run.steps < args.steps:
             run.train(min(args.eval_every, args.steps - run.steps))
@@ -662,6 +729,9 @@ def parse_args(argv=None) -> argparse.Namespace:
                    help="an IBRL run saves its state every N training trials (0: never)")
     g.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     g.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
+    g.add_argument("--sb3-space", choices=("gym", "controller"), default="gym",
+                   help="SB3's observation and action: the gym env's (raw lane vector, "
+                   "tyre angle) or the IBRL controller's (--config: features, action)")  # fmt: skip
     args = p.parse_args(argv)
     args.task = (args.task[0], float(args.task[1]))
     args.cells = (
