@@ -41,3 +41,4 @@ ibrl_controller_node:
     supervisor.edge_margin: 0.5    # [m] the edge is this far inside the road's half-width
     supervisor.intervention_penalty: -1.0  # added to the learner's reward at a take-over
     supervisor.demonstration_trials: 0  # the fallback drives the first N trials whole; the learner learns from them
+    supervisor.evaluate: false     # also supervise the greedy policy (mode evaluate); false: results measure the policy alone

@@ -116,3 +116,18 @@ def test_demonstration_trials_are_driven_by_the_fallback_and_learned_from():
     assert sup.total_interventions == 0  # demonstrations are no take-overs (no penalty)
     assert sup.total_steps == demo_steps  # not enabled: nothing after the demonstrations
     assert core.learner.q.count > 0 and core.learner.t > demo_steps
+
+
+def test_the_greedy_policy_is_evaluated_alone_unless_asked():
+    core = _core(True)
+    _trials(core, 1)
+    core.cfg.mode = "evaluate"
+    obs = dataclasses.replace(Simulator(SimConfig(seed=2)).reset(), lateral_offset=1.4,
+                              heading_error=0.01)  # fmt: skip
+    core.begin_trial()
+    core.step(obs, 0.0)
+    assert core.last_decision is None  # the policy alone
+    core.cfg.supervisor.evaluate = True
+    core.begin_trial()
+    core.step(obs, 0.0)
+    assert core.last_decision.intervene

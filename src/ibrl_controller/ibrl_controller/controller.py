@@ -198,7 +198,7 @@ class ControllerCore:
                 self.learner.step(state, reward, terminal=not truncated, truncated=truncated)
             self.last_action = None
             return self.safe_command()
-        if self.supervisor is not None:
+        if self.supervisor is not None and (self.learning or self.cfg.supervisor.evaluate):
             self.last_decision = self.supervisor.decide(obs)
             if self.last_decision.intervene:
                 return self._fallback_step(obs, state, reward, self.last_decision)

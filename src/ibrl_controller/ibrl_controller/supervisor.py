@@ -33,10 +33,13 @@ class SupervisorConfig:
     edge_margin: float = 0.5  # [m] the "edge" is this far inside road_half_width
     intervention_penalty: float = -1.0  # added to the learner's reward at a take-over (<= 0)
     demonstration_trials: int = 0  # the fallback drives the first N trials whole (enabled or not)
+    evaluate: bool = False  # also supervise the greedy policy (mode evaluate); else only learning
 
     def __post_init__(self) -> None:
-        if not isinstance(self.enabled, bool):
-            raise ValueError(f"supervisor.enabled={self.enabled!r}: must be true or false")
+        for name in ("enabled", "evaluate"):
+            v = getattr(self, name)
+            if not isinstance(v, bool):
+                raise ValueError(f"supervisor.{name}={v!r}: must be true or false")
         if self.fallback not in FALLBACKS:
             raise ValueError(f"supervisor.fallback={self.fallback!r}: must be one of {FALLBACKS}")
         for name in ("horizon", "release_horizon", "edge_margin", "intervention_penalty"):
