@@ -22,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 import runner
-from figure4 import ROOT, parse_overrides  # (one thread per process, sys.path for the packages)
+
+# (figure4: one thread per process, sys.path for the packages)
+from figure4 import CHATTER_SKIP, ROOT, parse_overrides
 
 
 def resolve_configs(args: argparse.Namespace) -> argparse.Namespace:
@@ -123,8 +125,8 @@ def one_run(seed: int, backups: int, args, checkpoint=None) -> dict:
         h, hsteer = drive(hs, hc, args.track, args.speed)
         ev.append(dict(reward=s.total_reward, handcoded=h.total_reward,
                        completed=s.termination_reason == "timeout",
-                       smooth=steering_chatter(steer[100:]),
-                       smooth_handcoded=steering_chatter(hsteer[100:])))  # fmt: skip
+                       smooth=steering_chatter(steer[CHATTER_SKIP:]),
+                       smooth_handcoded=steering_chatter(hsteer[CHATTER_SKIP:])))  # fmt: skip
     q = core.learner.q
     vals = q.memory.q[:, q.memory.alive_ids()]
     out = dict(seed=seed, backups=backups, trials=rows, eval=ev, train_cpu=train_cpu,

@@ -77,7 +77,7 @@ class ControllerConfig:
         if isinstance(self.learner, dict):
             self.learner = LearnerConfig.from_dict(self.learner)
         if isinstance(self.supervisor, dict):
-            self.supervisor = SupervisorConfig(**self.supervisor)
+            self.supervisor = SupervisorConfig.from_dict(self.supervisor)
         choices = {
             "mode": ("learn", "evaluate"),
             "steering_reference": ("none", "feedforward"),
@@ -230,9 +230,7 @@ class ControllerCore:
         parts = []
         if self.lane_keeper is None:
             if cfg.steering_action == "lateral_acceleration":
-                feedforward = cfg.steering_reference == "feedforward"
-                kappa = self.feedforward_curvature(obs) if feedforward else 0.0
-                v2 = max(obs.speed, MIN_SPEED_FOR_LATERAL_ACCELERATION) ** 2
+                kappa, v2 = self._lateral_acceleration_frame(obs)
                 parts.append((math.sin(steering) / cfg.wheelbase - kappa) * v2)
             elif cfg.steering_reference == "feedforward":
                 parts.append(steering - self.feedforward(obs))
@@ -270,10 +268,14 @@ class ControllerCore:
     def steering_for_lateral_acceleration(self, obs, a: float) -> float:
         """Tyre angle whose lane-frame lateral acceleration is `a` in the simple model:
         d2y/dt2 = v^2 (sin(alpha) / W - kappa) for small e, so alpha = asin(W (kappa + a / v^2))."""
+        kappa, v2 = self._lateral_acceleration_frame(obs)
+        return math.asin(max(-1.0, min(1.0, self.cfg.wheelbase * (kappa + a / v2))))
+
+    def _lateral_acceleration_frame(self, obs) -> tuple[float, float]:
+        """(kappa the action is measured around, v^2) of the lateral-acceleration conversion."""
         feedforward = self.cfg.steering_reference == "feedforward"
         kappa = self.feedforward_curvature(obs) if feedforward else 0.0
-        v2 = max(obs.speed, MIN_SPEED_FOR_LATERAL_ACCELERATION) ** 2
-        return math.asin(max(-1.0, min(1.0, self.cfg.wheelbase * (kappa + a / v2))))
+        return kappa, max(obs.speed, MIN_SPEED_FOR_LATERAL_ACCELERATION) ** 2
 
     def clamp(self, steering: float, acceleration: float) -> tuple[float, float]:
         """Published commands are always finite and within the configured limits."""
@@ -322,11 +324,7 @@ def controller_config_from_params(params: dict[str, Any]) -> ControllerConfig:
         elif key not in NODE_ONLY_KEYS:
             own[key] = value
     own["learner"] = LearnerConfig.from_dict(learner)
-    known = {f.name for f in fields(SupervisorConfig)}
-    unknown = sorted(set(supervisor) - known)
-    if unknown:
-        raise ValueError(f"unknown supervisor parameter(s): {', '.join(unknown)}")
-    own["supervisor"] = SupervisorConfig(**supervisor)
+    own["supervisor"] = SupervisorConfig.from_dict(supervisor)
     return ControllerConfig.from_dict(own)
 
 

@@ -40,6 +40,13 @@ def _lookahead(obs, distance: float = LOOKAHEAD_DISTANCE) -> float:
     return obs.lateral_offset + distance * math.sin(obs.heading_error)
 
 
+def lane_lateral_rate(obs) -> float:
+    """dy/dt in the lane frame [m/s], the car's velocity across the lane: v sin(e) + v_lat cos(e)
+    (v_lat is 0 on the simple model)."""
+    e = obs.heading_error
+    return obs.speed * math.sin(e) + obs.lateral_velocity * math.cos(e)
+
+
 def _signed_sqrt(v: float) -> float:
     return math.copysign(math.sqrt(abs(v)), v)
 
@@ -89,8 +96,8 @@ FEATURES: dict[str, Feature] = {
             for i in range(8)
         ],
         Feature("offset_rate", "m/s", (-1.0, 1.0),
-                "rate of change of the lateral offset, v sin(e) (lane frame)",
-                lambda o: o.speed * math.sin(o.heading_error)),
+                "rate of change of the lateral offset, v sin(e) + v_lat cos(e) (lane frame)",
+                lane_lateral_rate),
         Feature("speed", "m/s", (15.0, 45.0), "longitudinal speed", lambda o: o.speed),
         Feature("speed_error", "m/s", (-5.0, 5.0), "speed minus target speed",
                 lambda o: o.speed - o.target_speed),

@@ -17,7 +17,10 @@ learner learns from them off-policy (learning from demonstration, Smart & Kaelbl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
+
+from ibrl_controller.features import lane_lateral_rate
 
 FALLBACKS = ("handcoded", "stanley")
 
@@ -56,6 +59,14 @@ class SupervisorConfig:
         if self.intervention_penalty > 0.0:
             raise ValueError("supervisor.intervention_penalty must be <= 0 (a penalty)")
 
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SupervisorConfig:
+        """From `supervisor.<name>` values without the prefix; an unknown name is refused."""
+        unknown = sorted(set(data) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(f"unknown supervisor parameter(s): {', '.join(unknown)}")
+        return cls(**data)
+
 
 @dataclass(frozen=True)
 class Decision:
@@ -65,12 +76,6 @@ class Decision:
     takeover: bool  # this step starts an intervention
     time_to_edge: float  # [s] predicted; inf when moving away from both edges
     reason: str  # "" when the learner drives
-
-
-def lateral_rate(obs) -> float:
-    """dy/dt in the lane frame [m/s]: the car's velocity across the lane."""
-    e = obs.heading_error
-    return obs.speed * math.sin(e) + obs.lateral_velocity * math.cos(e)
 
 
 def time_to_edge(y: float, rate: float, edge: float) -> float:
@@ -122,7 +127,7 @@ class SafetySupervisor:
 
     def decide(self, obs) -> Decision:
         edge = obs.road_half_width - self.cfg.edge_margin
-        tte = time_to_edge(obs.lateral_offset, lateral_rate(obs), edge)
+        tte = time_to_edge(obs.lateral_offset, lane_lateral_rate(obs), edge)
         if self.demonstrating:  # learning from demonstration: no take-over, no penalty
             self.trial_steps += 1
             self.total_steps += 1
