@@ -87,8 +87,9 @@ class Learner:
 def resolve_configs(args: argparse.Namespace) -> argparse.Namespace:
     """Read the parameter files once, in the parent process, into plain dicts on ``args``
     (controller_params, planner_params): the workers build their configurations from them, so
-    a file edited during a long run cannot reach a run in progress (a 120-trial run was once
-    lost that way), and the results' JSON records the exact parameters."""
+    a file edited during a long run cannot reach a run in progress (workers that load it late
+    would fail on keys their code does not know), and the results' JSON records the exact
+    parameters."""
     from ibrl_controller.controller import controller_config_from_params, load_controller_params
     from ibrl_controller.planning import PlannerConfig
 
@@ -240,9 +241,9 @@ def evaluate_greedy(args, agent, cells) -> tuple[dict[str, float], float]:
 
 
 def _handcoded():
-    from ibrl_controller.evaluation import HandcodedAgent
+    from highway_sim.handcoded import HandcodedController
 
-    return HandcodedAgent()
+    return HandcodedController()
 
 
 def run_one(name: str, seed: int, args: argparse.Namespace, checkpoint=None) -> dict:

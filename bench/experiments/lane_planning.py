@@ -80,13 +80,13 @@ class Training:
 
 
 def start(seed: int, backups: int, args) -> Training:
+    from highway_sim.handcoded import HandcodedController
     from highway_sim.simulator import SimConfig, Simulator
-    from ibrl_controller.evaluation import HandcodedAgent
 
     cfg = SimConfig(max_trial_time=args.trial_time)
     agent, core, planner = build(seed, backups, args)
     return Training(agent, core, planner, Simulator(cfg, seed=seed), Simulator(cfg, seed=seed),
-                    HandcodedAgent())  # fmt: skip
+                    HandcodedController())  # fmt: skip
 
 
 def one_run(seed: int, backups: int, args, checkpoint=None) -> dict:

@@ -86,23 +86,23 @@ LABELS = {
 # ---- classic controllers -------------------------------------------------------------------
 def drive(sim, ctrl, track: str, speed: float, seed: int) -> dict:
     """One trial: reward, off-road, RMS lateral error whole trial and after SETTLE_TIME."""
-    obs = sim.reset(track=track, speed=speed, seed=seed)
+    from highway_sim.trial import run_trial
+
     late = []
-    while True:
-        res = sim.step(*ctrl.command(obs))
-        obs = res.observation
-        if obs.time > SETTLE_TIME:
-            late.append(obs.lateral_offset)
-        if res.terminal:
-            s = res.summary
-            rms_late = math.sqrt(float(np.mean(np.square(late)))) if late else math.nan
-            return dict(
-                reward=s.total_reward,
-                off_road=s.termination_reason == "off_road",
-                rms=s.rms_lateral_error,
-                rms_after=rms_late,
-                duration=s.duration,
-            )
+
+    def after_settling(_command, result) -> None:
+        if result.observation.time > SETTLE_TIME:
+            late.append(result.observation.lateral_offset)
+
+    s = run_trial(sim, ctrl, after_settling, track=track, speed=speed, seed=seed)
+    rms_late = math.sqrt(float(np.mean(np.square(late)))) if late else math.nan
+    return dict(
+        reward=s.total_reward,
+        off_road=s.termination_reason == "off_road",
+        rms=s.rms_lateral_error,
+        rms_after=rms_late,
+        duration=s.duration,
+    )
 
 
 def make_controller(name: str, gains: dict | None, dynamics: str):

@@ -27,6 +27,7 @@ from highway_sim.handcoded import (
 )
 from highway_sim.simulator import SimConfig, Simulator
 from highway_sim.track_library import TRACK_NAMES
+from highway_sim.trial import run_trial
 
 TUNED = ("k_lateral", "k_heading", "preview_time")
 CRASH_PENALTY = -100.0
@@ -38,18 +39,6 @@ class Evaluation:
     mean_reward: float
     failures: int
     trials: int
-
-
-def run_trial(sim: Simulator, ctrl: HandcodedController, **reset_kwargs):
-    """One trial with the controller (anything with ``command(obs) -> (steering,
-    acceleration)``: the hand-coded, classic and tracking baselines) in the loop; returns its
-    TrialSummary."""
-    obs = sim.reset(**reset_kwargs)
-    while True:
-        res = sim.step(*ctrl.command(obs))
-        obs = res.observation
-        if res.terminal:
-            return res.summary
 
 
 def evaluate(

@@ -18,40 +18,22 @@ from ibrl_controller.controller import ControllerConfig, ControllerCore
 from ibrl_controller.training import run_trial
 
 
-class HandcodedAgent:
-    """The hand-coded controller with the begin_trial/step interface of ControllerCore."""
-
-    def __init__(self):
-        self.controller = HandcodedController()
-
-    def begin_trial(self) -> None:
-        pass
-
-    def step(self, obs, reward=0.0, terminal=False, truncated=False):
-        return (0.0, 0.0) if terminal else self.controller.command(obs)
-
-
-class FixedLawAgent:
+class FixedLaw:
     """A no-learning control row: a fixed law of the controller's state features, in its action
-    units (so through its feed-forward and action conversion), with the interface of
-    ControllerCore. It tells how much of a learner's number a simple law already explains."""
+    units (so through its feed-forward and action conversion). It tells how much of a learner's
+    number a simple law already explains."""
 
     def __init__(self, config, law):
         self.core = ControllerCore(config)
         self.law = law  # state features -> action (clipped to the action box)
 
-    def begin_trial(self) -> None:
-        pass
-
-    def step(self, obs, reward=0.0, terminal=False, truncated=False):
-        if terminal:
-            return self.core.safe_command()
+    def command(self, obs) -> tuple[float, float]:
         lo, hi = self.core.action_box()
         action = np.clip(self.law(self.core.features(obs)), lo, hi)
         return self.core.command_from_action(obs, action)
 
 
-def control_laws() -> dict[str, FixedLawAgent]:
+def control_laws() -> dict[str, FixedLaw]:
     """The no-learning control rows of the lane results, by name. `xi_gain`: the feed-forward
     plus clip(-0.05 xi, +-0.05 rad) on the look-ahead point xi = y + 7 m sin(e) (the engineered
     state's law); `rate_pd`: on the lane_rate state, the lateral acceleration
@@ -63,8 +45,8 @@ def control_laws() -> dict[str, FixedLawAgent]:
         lateral_acceleration_range=8.0,
     )
     return {
-        "xi_gain": FixedLawAgent(xi, lambda s: -0.05 * s),
-        "rate_pd": FixedLawAgent(rate, lambda s: np.array([-(0.49 * s[0] + 1.4 * s[1])])),
+        "xi_gain": FixedLaw(xi, lambda s: -0.05 * s),
+        "rate_pd": FixedLaw(rate, lambda s: np.array([-(0.49 * s[0] + 1.4 * s[1])])),
     }
 
 
@@ -100,7 +82,7 @@ def evaluate(
     config: SimConfig | None = None,
 ) -> list[CellResult]:
     config = dataclasses.replace(config or SimConfig(), dynamics=dynamics)
-    baseline = HandcodedAgent()
+    baseline = HandcodedController()
     cells = []
     for track in tracks:
         for speed in speeds:

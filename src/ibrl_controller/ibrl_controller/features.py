@@ -5,7 +5,7 @@ seed the learner's input scaling, Section 1.4, before running statistics take ov
 features the controller uses is configuration (`features` in config/ibrl_controller.yaml).
 
 The curvature preview matters: at 35 m/s a curve 20 m ahead arrives in 0.6 s, and a learner
-that only sees the curvature under the car reacts late (calibration failure mode 4-5).
+that only sees the curvature under the car reacts late.
 """
 
 from __future__ import annotations

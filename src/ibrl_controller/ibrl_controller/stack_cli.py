@@ -301,12 +301,13 @@ def planner_summary(bag: Path) -> dict:
 
 def handcoded_reference(sim_config, tracks, speeds, trials: int = 2) -> float:
     """Mean reward per trial of the hand-coded controller on the same tracks and speeds."""
-    from ibrl_controller.evaluation import HandcodedAgent, _run_cell
+    from highway_sim.handcoded import HandcodedController
+    from ibrl_controller.evaluation import _run_cell
 
     rewards = []
     for track in tracks:
         for speed in speeds:
-            res = _run_cell(HandcodedAgent(), sim_config, track, speed, trials, seed=12345)
+            res = _run_cell(HandcodedController(), sim_config, track, speed, trials, seed=12345)
             rewards += [s.total_reward for s in res]
     return float(sum(rewards) / len(rewards))
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from highway_sim import trial
 from highway_sim.schedule import TrialSchedule
 from highway_sim.simulator import Simulator, TrialSummary
 from ibrl_controller.controller import ControllerCore
@@ -31,21 +32,10 @@ class TrialRecord:
 def run_trial(
     sim: Simulator, controller, track: str, speed: float, steering_log: list | None = None
 ) -> TrialSummary:
-    """One trial of `controller` (anything with begin_trial/step) on `sim`; each steering
-    command is appended to `steering_log` when one is given."""
-    obs = sim.reset(track=track, speed=speed)
-    controller.begin_trial()
-    reward = 0.0
-    while True:
-        steering, acceleration = controller.step(obs, reward)
-        if steering_log is not None:
-            steering_log.append(steering)
-        result = sim.step(steering, acceleration)
-        obs, reward = result.observation, result.reward
-        if result.terminal:
-            truncated = result.summary.termination_reason == "timeout"
-            controller.step(obs, reward, terminal=True, truncated=truncated)
-            return result.summary
+    """One trial of `controller` on `sim` (highway_sim.trial's loop); each steering command is
+    appended to `steering_log` when one is given."""
+    on_step = None if steering_log is None else (lambda command, _: steering_log.append(command[0]))
+    return trial.run_trial(sim, controller, on_step, track=track, speed=speed)
 
 
 def train(

@@ -66,12 +66,6 @@ class _Tracker:
     def __init__(self, sim=None) -> None:
         self.lane_keeper = HandcodedController.for_simulator(sim) if sim else HandcodedController()
 
-    def begin_trial(self) -> None:  # the training loop's controller interface
-        pass
-
-    def step(self, obs, reward: float = 0.0, terminal: bool = False, truncated: bool = False):
-        return (0.0, 0.0) if terminal else self.command(obs)
-
     def command(self, obs) -> tuple[float, float]:
         if obs.tracking is None:
             raise ValueError("tracking controller: the observation has no lead vehicle "
@@ -120,7 +114,8 @@ def evaluate(gains: TrackingPDGains, scenarios: Sequence[str], seeds: Sequence[i
     """tune.Evaluation over every (scenario, seed): mean total reward, collisions and
     off-road trials counted as failures (each -100 more in the objective, as tune.py does)."""
     from highway_sim.simulator import SimConfig, Simulator
-    from highway_sim.tune import CRASH_PENALTY, Evaluation, run_trial
+    from highway_sim.trial import run_trial
+    from highway_sim.tune import CRASH_PENALTY, Evaluation
 
     total, failures, n = 0.0, 0, 0
     for name in scenarios:

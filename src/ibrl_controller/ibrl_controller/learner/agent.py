@@ -12,7 +12,7 @@ Double estimator (``value_estimator: double``): two value tables on the same ins
 step a coin picks table X, which selects a_t (argsup Q_X) and is updated, while the other table
 evaluates Q(s_t, a_t) in the target (van Hasselt's double Q-learning; 'clipped' evaluates with
 min(Q_A, Q_B) instead). This removes the maximisation bias that the argsup over a noisy kernel
-estimate amplifies (calibration failure mode 2). Acting greedily uses the mean of the tables.
+estimate amplifies (stored values drift upward). Acting greedily uses the mean of the tables.
 """
 
 from __future__ import annotations

@@ -47,7 +47,7 @@ def per_instance_alpha(
 ) -> np.ndarray:
     """alpha_i = alpha(t) / (1 + n_i)^p with n_i the instance's accumulated credit
     (sum of w_i / sum_j w_j over past updates): a step size that falls per instance, which
-    averages out TD noise where data is dense (calibration failure mode 2)."""
+    averages out TD noise where data is dense, against over-estimation."""
     if exponent == 0.0:
         return np.full(visits.shape, alpha_t)
     return np.maximum(min(floor, alpha_t), alpha_t / np.power(1.0 + visits, exponent))

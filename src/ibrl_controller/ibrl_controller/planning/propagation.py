@@ -5,7 +5,7 @@ For x_i = (s_i, a_i): s' = model mean, r = reward model, and
     target = r + gamma max_a' Q(s', a')        (r alone if the model predicts a terminal s')
     Q_j <- Q_j + alpha_p (target - Q(x_i)) w_j / sum_k w_k   for the neighbours j of x_i (Eq. 2)
 
-Guards against planning amplifying over-estimation (calibration failure mode 6):
+Guards against planning amplifying over-estimation (a biased value, backed up many times, grows):
   * double estimator: with two value tables one selects a' and the other evaluates it (the
     learner's own van Hasselt scheme), alternating tables between planning updates;
   * support: if (s', a') has no instance within tau_k, Q(s', a') is only the prior Q0 (0, an
