@@ -11,8 +11,11 @@ import numpy as np
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.planning_api import (
     PlanningLearner,
+    PlanningLearnerConfig,
+    PlanningLearnerStats,
     PlanningMemory,
     PlanningQ,
+    PlanningQConfig,
     PlanningSearch,
 )
 
@@ -43,3 +46,35 @@ def test_the_learner_provides_what_planning_reads():
     assert isinstance(learner.q, PlanningQ)
     assert isinstance(learner.q.memory, PlanningMemory)
     assert isinstance(learner.q.search, PlanningSearch)
+    assert isinstance(learner.cfg, PlanningLearnerConfig)
+    assert isinstance(learner.q.cfg, PlanningQConfig)
+    assert isinstance(learner.stats, PlanningLearnerStats)
+
+
+def _members(protocol) -> set[str]:
+    names = set(getattr(protocol, "__annotations__", {}))
+    return names | {n for n in vars(protocol) if not n.startswith("_")}
+
+
+def test_planning_reads_only_what_the_protocols_name():
+    """Every attribute planning reads of a `q`, `mem`/`memory`, `search` or `learner` object is
+    a member of the matching protocol (a narrow seam, checked on the source)."""
+    seam = {
+        "q": _members(PlanningQ),
+        "mem": _members(PlanningMemory),
+        "memory": _members(PlanningMemory),
+        "search": _members(PlanningSearch),
+        "learner": _members(PlanningLearner),
+    }
+    outside, seen = set(), 0
+    for path in sorted(PLANNING.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.Attribute):
+                continue
+            owner = node.value
+            name = owner.id if isinstance(owner, ast.Name) else getattr(owner, "attr", None)
+            seen += name in seam
+            if name in seam and node.attr not in seam[name]:
+                outside.add((path.name, name, node.attr))
+    assert seen > 50  # the scan sees planning's reads (not vacuous)
+    assert not outside, sorted(outside)

@@ -23,13 +23,41 @@ from .q_function import ABSURD, return_range
 __all__ = [
     "ABSURD",
     "PlanningLearner",
+    "PlanningLearnerConfig",
+    "PlanningLearnerStats",
     "PlanningMemory",
     "PlanningQ",
+    "PlanningQConfig",
     "PlanningSearch",
     "njit",
     "return_range",
     "table_value",
 ]
+
+
+@runtime_checkable
+class PlanningQConfig(Protocol):
+    """The kernel settings planning reads (learner.config.LearnerConfig)."""
+
+    k_neighbours: int
+    tau_k: float
+    prior_weight: float
+    prior_q: float
+
+
+@runtime_checkable
+class PlanningLearnerConfig(Protocol):
+    """The learning settings planning reads (learner.config.LearnerConfig)."""
+
+    gamma: float
+    value_estimator: str  # single | double | clipped
+
+
+@runtime_checkable
+class PlanningLearnerStats(Protocol):
+    """The learner's counters planning reads (learner.agent.LearnerStats)."""
+
+    last_td_error: float  # a new instance enters the sweep's queue with it
 
 
 @runtime_checkable
@@ -63,7 +91,7 @@ class PlanningSearch(Protocol):
 class PlanningQ(Protocol):
     """The instance-based Q-function (learner.q_function.QFunction) as planning sees it."""
 
-    cfg: object  # LearnerConfig: k_neighbours, tau_k (read)
+    cfg: PlanningQConfig
     memory: PlanningMemory
     search: PlanningSearch
     state_dim: int
@@ -88,8 +116,8 @@ class PlanningLearner(Protocol):
     """The agent (learner.agent.IBRLLearner): its Q-function, step size, gamma and estimator."""
 
     q: PlanningQ
-    cfg: object  # LearnerConfig: gamma, value_estimator (read)
-    stats: object  # LearnerStats: last_td_error (read)
+    cfg: PlanningLearnerConfig
+    stats: PlanningLearnerStats
 
     @property
     def alpha(self) -> float: ...
