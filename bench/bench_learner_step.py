@@ -17,6 +17,7 @@ spread over the state-action box, so every stored example triggers the size boun
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import time
@@ -202,7 +203,7 @@ def main() -> None:
     )
     print(hdr)
     print("-" * len(hdr))
-    notes = []
+    notes, headline = [], {}
     for n in args.sizes:
         runs, t, ag, rebuilds = replayed(n, args)
         notes.append(f"{n:>7} | {replay_agreement(runs)}")
@@ -226,9 +227,12 @@ def main() -> None:
             f"{bpi:>6.0f} | {cand:>5} {rebuilds:>8}",
             flush=True,
         )
+        headline[f"step_median_ms@{n}"] = round(float(med), 4)
+        headline[f"step_p99_ms@{n}"] = round(float(p99), 4)
     if args.replays > 1:
         print("replays: how far the slowest steps are the step's own cost (see replayed)")
         print("\n".join(notes))
+    print(json.dumps(headline))
 
 
 def replay_agreement(runs: np.ndarray) -> str:

@@ -10,6 +10,7 @@ then times LiveViz.log_step in mode 'save' (buffering plus the amortised batched
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
 import tempfile
@@ -111,6 +112,13 @@ def main() -> int:
             f"{1e6 * np.percentile(per_step, 99):.1f} µs, max {1e3 * per_step.max():.2f} ms "
             f"at a flush), {viz.flushes} flushes, loop {loop:.2f} s"
         )
+    headline = {
+        "convert_messages_per_s": round(report.messages / total),
+        "convert_cpu_s": round(cpu, 3),
+        "log_step_median_us": round(1e6 * float(np.median(per_step)), 1),
+        "log_step_p99_us": round(1e6 * float(np.percentile(per_step, 99)), 1),
+    }
+    print(json.dumps(headline))
     return 0
 
 

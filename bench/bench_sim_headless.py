@@ -12,6 +12,7 @@ alongside.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import sys
 import time
@@ -49,6 +50,7 @@ def main() -> None:
         f"{'dynamics':8s} {'track':10s} {'steps/CPU-s':>12s} {'min':>8s} {'max':>8s} "
         f"{'steps/wall-s':>12s}  target"
     )
+    headline = {}
     for dynamics in ("simple", "complex"):
         n = args.steps if dynamics == "simple" else max(args.steps // 4, 1)
         for track in args.tracks:
@@ -61,6 +63,8 @@ def main() -> None:
                 f"{dynamics:8s} {track:10s} {med:12,.0f} {min(cpu):8,.0f} {max(cpu):8,.0f} "
                 f"{wall:12,.0f}  {TARGET[dynamics]:,} {verdict}"
             )
+            headline[f"steps_per_cpu_s@{dynamics}_{track}"] = round(med)
+    print(json.dumps(headline))
 
 
 if __name__ == "__main__":

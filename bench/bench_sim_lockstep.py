@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import json
 import os
 import shutil
 import statistics
@@ -211,6 +212,9 @@ def main() -> None:
     print("\nCPU ms/step: user + system time of the simulator and controller processes together.")
     print("'events' is the executables' default (rclpy EventsExecutor); 'single' is")
     print("SingleThreadedExecutor (`--executor single`).")
+    headline = {f"round_trips_per_s@{name.replace(', ', '_').replace(' ', '_')}":
+                round(statistics.median(r)) for name, r, _ in rows}  # fmt: skip
+    print(json.dumps(headline))
 
 
 if __name__ == "__main__":

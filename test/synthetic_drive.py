@@ -10,13 +10,14 @@ statistics with believable trends. Written with `rosbags` (MCAP storage, rosbag2
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ibrl_controller.viz.bagio import DEFAULT_TOPICS, make_typestore
+from ibrl_controller.viz.bagio import DEFAULT_TOPICS
 
 
 @dataclass
@@ -249,6 +250,28 @@ def _stats(step: dict[str, np.ndarray], rng: np.random.Generator, period: int = 
         "budget_used": rng.uniform(0.3, 1.0, m),
     }
     return learner, planner
+
+
+def ibrl_msg_dirs() -> list[Path]:
+    """Directories that may hold ibrl_msgs' .msg files: AMENT_PREFIX_PATH, then sys.prefix."""
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes.append(sys.prefix)
+    dirs = [Path(p) / "share" / "ibrl_msgs" / "msg" for p in prefixes]
+    return [d for d in dirs if d.is_dir()]
+
+
+def make_typestore():
+    """rosbags' Kilted type store plus the installed ibrl_msgs definitions: the tests write
+    bags and cross-check the project's reader with rosbags, an independent implementation."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    types: dict = {}
+    for directory in reversed(ibrl_msg_dirs()):
+        for path in sorted(Path(directory).glob("*.msg")):
+            types.update(get_types_from_msg(path.read_text(), f"ibrl_msgs/msg/{path.stem}"))
+    store.register(types)
+    return store
 
 
 def write_bag(

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ibrl_controller.viz import drive
-from ibrl_controller.viz.bagio import DEFAULT_TOPICS, BagReadError, make_typestore, read_bag
+from ibrl_controller.viz.bagio import DEFAULT_TOPICS, FIELDS, BagReadError, read_bag
 from ibrl_controller.viz.convert import convert_bag
 from ibrl_controller.viz.live import rerun_executable, start_web_server
 from ibrl_controller.viz.rrdread import read_rrd
@@ -205,16 +205,46 @@ def test_cli_converts_notes_missing_topics_and_skips_open_without_display(
     assert "cannot open bag" in capsys.readouterr().err
 
 
-def test_types_come_from_the_bag_when_not_installed(run, tmp_path):
+def _rosbags_columns(bag: Path) -> dict[str, dict[str, list]]:
+    """The bag read by rosbags (an independent reader and CDR decoder), types from the bag's
+    embedded definitions: topic -> field -> values, in the bag's order."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_KILTED)
+    out: dict[str, dict[str, list]] = {}
+    with Reader(bag) as reader:
+        for conn in reader.connections:
+            if conn.msgtype not in store.fielddefs:
+                store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        for conn, _, raw in reader.messages():
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            cols = out.setdefault(conn.topic, {})
+            for name in FIELDS.get(conn.msgtype, ()):
+                cols.setdefault(name, []).append(getattr(msg, name))
+    return out
+
+
+def test_the_reader_agrees_with_rosbags(run, tmp_path):
+    """read_bag (the project's MCAP reader) and rosbags decode the same bag to the same columns;
+    types come from the bag's embedded definitions, so no installed ibrl_msgs is needed."""
     data, counts, report, _ = run
     bag = Path(report.output).parent / "bag"
-    bare = make_typestore(msg_dirs=[])  # no ibrl_msgs: the bag's embedded .msg text is used
-    assert "ibrl_msgs/msg/VehicleState" not in bare.fielddefs
-    cols = read_bag(bag, typestore=bare)
+    cols = read_bag(bag)
     assert cols.counts == counts
     np.testing.assert_array_equal(
         cols.topics["/lane/geometry"]["lateral_offset"], data.step["lateral_offset"]
     )
+    reference = _rosbags_columns(bag)
+    assert set(reference) == set(cols.topics)
+    compared = 0
+    for topic, fields in reference.items():
+        for name, values in fields.items():
+            ours = cols.topics[topic][name]
+            for a, b in zip(ours, values, strict=True):  # stamps rise in bag order here
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b), f"{topic}.{name}")
+            compared += 1
+    assert compared > 30
     with pytest.raises(BagReadError, match="cannot open bag"):
         read_bag(tmp_path / "no_such_bag")
     with pytest.raises(ValueError, match="no column layout"):

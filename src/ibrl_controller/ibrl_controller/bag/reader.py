@@ -9,6 +9,7 @@ wrong and, for truncation, the command that repairs it.
 from __future__ import annotations
 
 import heapq
+import itertools
 import os
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -200,14 +201,15 @@ class BagReader:
             )
         return topics
 
-    def _iter(self, topics: Iterable[str] | None, start: int | None, end: int | None, decode):
+    def _iter(self, topics: Iterable[str] | None, start: int | None, end: int | None, decode,
+              log_time_order: bool = True):  # fmt: skip
         wanted = None if topics is None else list(topics)
         unknown = [] if wanted is None else [t for t in wanted if t not in self.topics]
         if unknown:
             raise BagError(f"{self.path}: no topic {', '.join(unknown)} in the bag")
 
         def one(m: _McapFile):
-            kwargs = {"starting_at": start, "ending_before": end, "log_time_order": True}
+            kwargs = {"starting_at": start, "ending_before": end, "log_time_order": log_time_order}
             it = (
                 m.reader.iter_decoded_messages(wanted, **kwargs)
                 if decode
@@ -225,6 +227,8 @@ class BagReader:
         streams = [one(m) for m in self._mcaps]
         if len(streams) == 1:
             return streams[0]
+        if not log_time_order:
+            return itertools.chain(*streams)
         return heapq.merge(*streams, key=lambda item: item[2].log_time)
 
     def messages(
@@ -249,10 +253,12 @@ class BagReader:
         topics: Iterable[str] | None = None,
         start_time: int | None = None,
         end_time: int | None = None,
+        log_time_order: bool = True,
     ) -> Iterator[tuple[BagMessage, Any]]:
         """(BagMessage, decoded message) pairs; fields are attributes named as in the .msg
-        (nested messages too), decoded from the embedded definitions, no ROS needed."""
-        for item in self._iter(topics, start_time, end_time, decode=True):
+        (nested messages too), decoded from the embedded definitions, no ROS needed. Without
+        log_time_order the messages come in file order (cheaper: no merge of the chunks)."""
+        for item in self._iter(topics, start_time, end_time, True, log_time_order):
             schema, channel, msg, obj = (
                 item.schema,
                 item.channel,

@@ -1,28 +1,21 @@
-"""Read the stack's topics from a rosbag2 bag into numpy columns, with `rosbags` (no rclpy).
+"""Read the stack's topics from a rosbag2 MCAP bag into numpy columns, no rclpy.
 
 Each topic becomes a dict of equal-length arrays: `sim_time` [s] from the header stamp (the
-simulation clock) plus the message fields the viewer uses. Types are resolved from the ROS 2
-Kilted type store, the installed ibrl_msgs .msg files, and the definitions embedded in the bag
-(rosbag2 MCAP stores each type's .msg text), so a bag is readable even where ibrl_msgs is not
-installed.
+simulation clock) plus the message fields the viewer uses. Messages are read and decoded by the
+project's bag reader (ibrl_controller.bag.reader: mcap and the definitions rosbag2 embeds in the
+bag), so a bag is readable even where ibrl_msgs is not installed.
 """
 
 from __future__ import annotations
 
 import operator
 import os
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
-from rosbags.interfaces import MessageDefinitionFormat
-from rosbags.rosbag2 import Reader
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
 
-IBRL_PACKAGE = "ibrl_msgs"
+from ibrl_controller.bag.reader import BagError, open_bag
 
 # Fields read per message type (besides the header stamp), in the order they are stored.
 FIELDS: dict[str, tuple[str, ...]] = {
@@ -159,99 +152,62 @@ class BagColumns:
         return self.topics.get(topic)
 
 
-def ibrl_msg_dirs() -> list[Path]:
-    """Directories that may hold ibrl_msgs' .msg files: AMENT_PREFIX_PATH, then sys.prefix."""
-    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    prefixes.append(sys.prefix)
-    dirs = [Path(p) / "share" / IBRL_PACKAGE / "msg" for p in prefixes]
-    return [d for d in dirs if d.is_dir()]
-
-
-def make_typestore(msg_dirs: list[Path] | None = None) -> Typestore:
-    """The Kilted type store plus the installed ibrl_msgs definitions (first directory wins)."""
-    store = get_typestore(Stores.ROS2_KILTED)
-    types: dict = {}
-    for directory in reversed(ibrl_msg_dirs() if msg_dirs is None else msg_dirs):
-        for path in sorted(Path(directory).glob("*.msg")):
-            types.update(get_types_from_msg(path.read_text(), f"{IBRL_PACKAGE}/msg/{path.stem}"))
-    store.register(types)
-    return store
-
-
-def _register_from_bag(store: Typestore, connection) -> None:
-    """Register a type the store lacks from the .msg text rosbag2 embedded in the bag."""
-    if connection.msgtype in store.fielddefs:
-        return
-    msgdef = connection.msgdef
-    if msgdef is None or msgdef.format != MessageDefinitionFormat.MSG or not msgdef.data:
-        raise BagReadError(
-            f"topic {connection.topic}: type {connection.msgtype} is neither installed nor "
-            "described in the bag"
-        )
-    store.register(get_types_from_msg(msgdef.data, connection.msgtype))
-
-
 def _stamp_seconds(msg, msgtype: str) -> float:
     stamp = msg.clock if msgtype == "rosgraph_msgs/msg/Clock" else msg.header.stamp
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def read_bag(
-    path: str | os.PathLike,
-    topics: Mapping[str, str] | None = None,
-    typestore: Typestore | None = None,
-) -> BagColumns:
-    """Read the expected `topics` (topic -> type; default DEFAULT_TOPICS) from the bag folder
+def read_bag(path: str | os.PathLike, topics: Mapping[str, str] | None = None) -> BagColumns:
+    """Read the expected `topics` (topic -> type; default DEFAULT_TOPICS) from the bag at
     `path` into columns. Topics the bag lacks are listed in `missing`, not an error."""
     expected = dict({**DEFAULT_TOPICS, **OPTIONAL_TOPICS} if topics is None else topics)
     for topic, msgtype in expected.items():
         if msgtype not in FIELDS:
             raise ValueError(f"topics[{topic!r}]: no column layout for type {msgtype!r}")
-    store = make_typestore() if typestore is None else typestore
     out = BagColumns()
     try:
-        reader = Reader(Path(path))
-        reader.open()
-    except Exception as exc:  # rosbags raises several types; name the bag in one message
+        reader = open_bag(path)
+    except BagError as exc:
         raise BagReadError(f"cannot open bag {str(path)!r}: {exc}") from exc
-    try:
-        wanted = []
-        for conn in reader.connections:
-            if expected.get(conn.topic) == conn.msgtype:
-                _register_from_bag(store, conn)
-                wanted.append(conn)
-            elif conn.topic not in out.skipped:
-                out.skipped.append(conn.topic)
-        rows: dict[str, list] = {conn.topic: [] for conn in wanted}
-        times: dict[str, list[float]] = {conn.topic: [] for conn in wanted}
-        getters = {}
+    with reader:
+        wanted = {}
+        for name, topic in reader.topics.items():
+            if expected.get(name) == topic.type:
+                wanted[name] = topic.type
+            elif name not in out.skipped:
+                out.skipped.append(name)
+        rows: dict[str, list] = {topic: [] for topic in wanted}
+        times: dict[str, list[float]] = {topic: [] for topic in wanted}
         fields: dict[str, tuple[str, ...]] = {}
-        for conn in wanted:
-            # Only the fields this bag's version of the type has (older bags lack some).
-            present = {name for name, _ in store.fielddefs[conn.msgtype][1]}
-            fields[conn.topic] = tuple(f for f in FIELDS[conn.msgtype] if f in present)
-            names = fields[conn.topic]
-            getters[conn.topic] = operator.attrgetter(*names) if names else None
-        deserialize = store.deserialize_cdr
-        for conn, _, raw in reader.messages(connections=wanted):
-            try:
-                msg = deserialize(raw, conn.msgtype)
-            except Exception as exc:
-                raise BagReadError(f"topic {conn.topic}: cannot decode a message: {exc}") from exc
-            times[conn.topic].append(_stamp_seconds(msg, conn.msgtype))
-            getter = getters[conn.topic]
-            if getter is not None:
-                rows[conn.topic].append(getter(msg))
-    finally:
-        reader.close()
-    types = {conn.topic: conn.msgtype for conn in wanted}
-    for topic, msgtype in types.items():
+        getters: dict[str, operator.attrgetter | None] = {}
+        stream = reader.decoded(list(wanted), log_time_order=False) if wanted else ()
+        try:
+            for bag_msg, msg in stream:
+                topic, msgtype = bag_msg.topic, wanted[bag_msg.topic]
+                if topic not in fields:
+                    # only the fields this bag's version of the type has (older bags lack some)
+                    names = tuple(f for f in FIELDS[msgtype] if hasattr(msg, f))
+                    fields[topic] = names
+                    getters[topic] = operator.attrgetter(*names) if names else None
+                times[topic].append(_stamp_seconds(msg, msgtype))
+                if getters[topic] is not None:
+                    rows[topic].append(getters[topic](msg))
+        except BagError as exc:
+            raise BagReadError(f"bag {str(path)!r}: {exc}") from exc
+        except Exception as exc:  # the CDR decoder raises several types; one message
+            raise BagReadError(f"bag {str(path)!r}: cannot decode a message: {exc}") from exc
+    for topic, msgtype in wanted.items():
         if not times[topic]:
             continue
         out.topics[topic] = _columns(msgtype, fields[topic], times[topic], rows[topic])
         out.counts[topic] = len(times[topic])
     out.missing = [t for t in expected if t not in out.topics and t not in OPTIONAL_TOPICS]
-    return out
+    return out  # columns are sorted by stamp (_columns): the file order of the chunks is enough
+
+
+def _array(value):
+    """A sequence field as a numpy array (the decoder gives lists), anything else as it is."""
+    return np.asarray(value) if isinstance(value, list | tuple | bytes) else value
 
 
 def _columns(msgtype: str, names: tuple[str, ...], times: list[float], rows: list) -> dict:
@@ -264,7 +220,7 @@ def _columns(msgtype: str, names: tuple[str, ...], times: list[float], rows: lis
         return cols
     for name, values in zip(names, zip(*rows)):
         if msgtype in _ROW_FIELDS:
-            cols[name] = [values[i] for i in order]
+            cols[name] = [_array(values[i]) for i in order]
         elif isinstance(values[0], str):
             cols[name] = np.asarray(values, dtype=object)[order]
         else:
