@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 import yaml
 
+from highway_sim.observation import TrackingObservation
 from highway_sim.simulator import SimConfig, Simulator
 from highway_sim.traffic.baseline import IDMController, TrackingPDController
 from highway_sim.traffic.idm import IDMParams, equilibrium_gap, idm_acceleration
 from highway_sim.traffic.lead_profile import profile_from_mapping
 from highway_sim.traffic.scenario import load_scenario, scenario_from_mapping, scenario_names
-from highway_sim.traffic.tracking import TrackingConfig, TrackingObservation, tracking_reward
+from highway_sim.traffic.tracking import TrackingConfig, tracking_reward
 from highway_sim.trial import run_trial
 
 STANDARD = ("steady", "sinusoidal", "braking", "oval_traffic")

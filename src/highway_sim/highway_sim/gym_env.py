@@ -24,7 +24,8 @@ import numpy as np
 from gymnasium import spaces
 
 from highway_sim.config import SimConfig
-from highway_sim.simulator import Observation, Simulator
+from highway_sim.observation import Observation
+from highway_sim.simulator import Simulator
 
 ENV_ID = "HighwayLaneFollow-v0"
 ENV_ID_ACCEL = "HighwayLaneFollowAccel-v0"

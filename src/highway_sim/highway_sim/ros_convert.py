@@ -13,6 +13,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 
+from highway_sim.observation import Observation, TrackingObservation
 from highway_sim.simulator import SimConfig
 from ibrl_msgs.msg import (
     LaneGeometry,
@@ -154,8 +155,6 @@ def tracking_msg(obs, t: float) -> Tracking:
 
 def tracking_from_msg(msg: Tracking):
     """The inverse of tracking_msg: a TrackingObservation (floats bit for bit)."""
-    from highway_sim.traffic.tracking import TrackingObservation
-
     return TrackingObservation(**{f.name: getattr(msg, f.name)
                                   for f in dataclasses.fields(TrackingObservation)})  # fmt: skip
 
@@ -188,8 +187,6 @@ def observation_from_msgs(
     """Rebuild the core's Observation from the two messages of one step (the inverse of
     state_msg + lane_msg; + tracking_msg in a traffic scenario), so controllers run the same
     code through ROS as headless."""
-    from highway_sim.simulator import Observation
-
     values = {}
     for f in dataclasses.fields(Observation):
         if f.name == "tracking":

@@ -34,6 +34,7 @@ from highway_sim.config import (
     simple_params,
 )
 from highway_sim.dynamics import DYNAMICS_NAMES, ComplexParams, make_dynamics
+from highway_sim.observation import Observation, TrackingObservation
 from highway_sim.task import (  # noqa: F401  (the reasons are re-exported)
     REASON_COLLISION,
     REASON_LOST_LEAD,
@@ -46,7 +47,7 @@ from highway_sim.task import (  # noqa: F401  (the reasons are re-exported)
 )
 from highway_sim.track import Track
 from highway_sim.track_library import resolve_track
-from highway_sim.traffic.tracking import TrackingObservation, TrackingStats
+from highway_sim.traffic.tracking import TrackingStats
 
 __all__ = [
     "Observation",
@@ -58,37 +59,6 @@ __all__ = [
     "sim_config_from_params",
 ]
 
-
-
-@dataclass(frozen=True, slots=True)
-class Observation:
-    """Everything ibrl_msgs VehicleState and LaneGeometry carry, as plain Python floats."""
-
-    trial: int
-    step: int
-    time: float  # [s] simulated time within the trial
-    x: float  # [m] rear-axle reference point
-    y: float
-    heading: float  # [rad]
-    speed: float  # [m/s]
-    yaw_rate: float  # [rad/s]
-    lateral_velocity: float  # [m/s]
-    steering_angle: float  # [rad] actual road-wheel angle
-    acceleration: float  # [m/s^2] actual
-    track: str
-    arc_length: float  # [m]
-    track_length: float  # [m]
-    lateral_offset: float  # [m] left positive
-    heading_error: float  # [rad] vehicle heading minus tangent heading
-    lane_width: float  # [m]
-    road_half_width: float  # [m]
-    curvature: float  # [1/m] at arc_length
-    preview_distance: tuple[float, ...]  # [m] ahead of arc_length
-    preview_curvature: tuple[float, ...]  # [1/m] at each preview distance
-    target_speed: float  # [m/s]
-    dynamics: str
-    # traffic scenarios only: the gap to the lead (highway_sim.traffic.tracking); else None
-    tracking: TrackingObservation | None = None
 
 
 @dataclass(frozen=True, slots=True)

@@ -14,7 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
-from highway_sim.simulator import Observation, Simulator, StepResult
+from highway_sim.observation import Observation
+from highway_sim.simulator import Simulator, StepResult
 from highway_sim.task import TrialSummary
 
 

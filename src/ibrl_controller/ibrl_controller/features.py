@@ -1,4 +1,5 @@
-"""State features: the simulator's Observation -> the learner's state vector s_t.
+"""State features: the Observation (highway_sim.observation, the contract the simulator and
+the controllers share) -> the learner's state vector s_t.
 
 Each feature is a named function of one Observation with a unit and a nominal range (used to
 seed the learner's input scaling, Section 1.4, before running statistics take over). Which
@@ -16,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from highway_sim.observation import Observation
+
 # [m] look-ahead of `lookahead_offset`: the ratio k_e / k_y of the tuned hand-coded PD gains
 # (config/handcoded.yaml: 1.167 / 0.1657 = 7.04 m), so one feature orders states the way a PD
 # law does and the kernel can be narrow along it and wide across it.
@@ -32,7 +35,7 @@ class Feature:
     unit: str
     nominal_range: tuple[float, float]  # typical values, for the initial input scaling
     doc: str
-    fn: Callable
+    fn: Callable[[Observation], float]
 
 
 def _lookahead(obs, distance: float = LOOKAHEAD_DISTANCE) -> float:

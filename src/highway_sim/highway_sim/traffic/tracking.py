@@ -22,6 +22,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+from highway_sim.observation import TrackingObservation
+
 
 @dataclass(frozen=True)
 class TrackingConfig:
@@ -51,21 +53,6 @@ class TrackingConfig:
     def desired_gap(self, speed: float) -> float:
         """g* = g0 + T v."""
         return self.standstill_distance + self.time_gap * speed
-
-
-@dataclass(frozen=True, slots=True)
-class TrackingObservation:
-    """The controlled vehicle relative to its lead (ibrl_msgs/Tracking)."""
-
-    lead_id: int
-    gap: float  # [m] lead rear bumper minus own front bumper, along the lane
-    relative_speed: float  # [m/s] v_lead - v
-    lead_speed: float  # [m/s]
-    lead_acceleration: float  # [m/s^2]
-    desired_gap: float  # [m] g* = g0 + T v
-    gap_error: float  # [m] g - g*
-    time_gap: float  # [s] T
-    standstill_distance: float  # [m] g0
 
 
 def tracking_reward(cfg: TrackingConfig, obs: TrackingObservation, acceleration: float,

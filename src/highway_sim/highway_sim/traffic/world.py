@@ -21,10 +21,10 @@ import math
 
 import numpy as np
 
+from highway_sim.observation import TrackingObservation
 from highway_sim.track import Track
 from highway_sim.traffic.idm import idm_acceleration
 from highway_sim.traffic.scenario import Scenario
-from highway_sim.traffic.tracking import TrackingObservation
 
 
 class TrafficWorld:
