@@ -8,9 +8,9 @@ y = P^T z, P an orthonormal basis of the directions an action change cannot move
 diagonal Sigma: the state part of z); capped at ``candidate_cap``. Every beam iteration then works
 on that small dense matrix, and the exact neighbours of the chosen (s, a) come from it too.
 Steps are normalised-gradient moves accepted only if Q rises, halved otherwise, down to
-``beam_resolution`` (fine final refinement: calibration failure mode 4). Ties (within
+``beam_resolution`` (lane keeping needs ~0.002 rad of resolution). Ties (within
 ``tie_tolerance``, e.g. an empty or flat Q) go to the beam closest to the preferred action (the
-box centre or the previous action), never to full lock (failure mode 1).
+box centre or the previous action), never to full lock, which an empty Q would otherwise pick.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from ._jit import njit
 from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
-from .kernel import table_value
+from .kernel import kernel_weight, table_value, weighted_mean
 
 if TYPE_CHECKING:
     from .q_function import QFunction
@@ -306,7 +306,7 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
         d = sel[t]
         if d <= cut:
             c = win[t]
-            w = np.exp(-d)
+            w = kernel_weight(d)
             s0 += w
             s1 += w * vals[c]
             for i in range(da):
@@ -314,11 +314,11 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
                 sums[0, i] += w * bc
                 sums[1, i] += w * (vals[c] * bc)
     total = s0 + w0
+    q = weighted_mean(s1, total, w0, q0)
     if total <= 0.0:  # no neighbour (and no prior weight): Q0, flat
         for i in range(da):
             grad[i] = 0.0
-        return q0
-    q = (s1 + w0 * q0) / total
+        return q
     for i in range(da):
         grad[i] = (sums[1, i] - q * sums[0, i] + (s1 - q * s0) * uam[i]) * (-2.0 / total)
     return q

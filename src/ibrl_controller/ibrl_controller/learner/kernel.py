@@ -63,3 +63,77 @@ def table_value(qtab, code, s):
     for t in range(1, qtab.shape[0]):
         v = min(v, qtab[t, s])
     return v
+
+
+# ---------------------------------------------------------------- compiled kernel regression
+# The formulas above in compiled form, written once and inlined into every kernel that
+# predicts Q (q_function.py, argsup.py, size_bound.py). There are two summation forms: the TD
+# update needs every p_i anyway and sums p_i Q_i (normalised_weights, normalised_value), a
+# prediction divides once at the end (weighted_value, weighted_mean). They agree up to
+# rounding; each kernel keeps the form it has, so that no result changes by a bit.
+
+
+@njit(inline=True)
+def kernel_weight(d2):
+    """The weighting function w = exp(-D^2) of a squared kernel distance (Section 1.2)."""
+    return np.exp(-d2)
+
+
+@njit(inline=True)
+def neighbour_weights(ids, d2, w0, w):
+    """w_i into ``w`` for each neighbour column (0 where ids < 0: no neighbour); returns the
+    total weight W = w0 + sum_i w_i, summed in column order."""
+    total = w0
+    for c in range(len(ids)):
+        w[c] = kernel_weight(d2[c]) if ids[c] >= 0 else 0.0
+        total += w[c]
+    return total
+
+
+@njit(inline=True)
+def weighted_mean(acc, total, w0, q0):
+    """Q = (sum_i w_i Q_i + w0 Q0) / W from acc = sum_i w_i Q_i and the total weight W; Q0
+    where W = 0 (no neighbour and no prior weight)."""
+    if total <= 0.0:
+        return q0
+    return (acc + w0 * q0) / total
+
+
+@njit(inline=True)
+def weighted_value(qtab, code, ids, d2, w0, q0):
+    """Q at one query from its neighbour row (ids, d2; ids < 0: none), Q_i from value table
+    ``code`` (table_value), in the divide-once form, without temporary arrays."""
+    total = w0
+    acc = 0.0
+    for c in range(len(ids)):
+        if ids[c] < 0:
+            continue
+        w = kernel_weight(d2[c])
+        if w > 0.0:
+            total += w
+            acc += w * table_value(qtab, code, ids[c])
+    return weighted_mean(acc, total, w0, q0)
+
+
+@njit(inline=True)
+def normalised_weights(w, total, w0, p):
+    """p_i = dQ/dQ_i = w_i / W into ``p`` (all 0 where W = 0, Section 1.2); returns the
+    prior's share p_0 = w0 / W (1 where W = 0, so that Q = Q0)."""
+    if total > 0.0:
+        for c in range(len(w)):
+            p[c] = w[c] / total
+        return w0 / total
+    for c in range(len(w)):
+        p[c] = w[c]
+    return 1.0
+
+
+@njit(inline=True)
+def normalised_value(qtab, code, ids, p, p0, q0):
+    """Q = sum_i p_i Q_i + p_0 Q0 from the normalised weights of slots ``ids``
+    (normalised_weights), Q_i from value table ``code``."""
+    q = 0.0
+    for c in range(len(ids)):
+        if p[c] > 0.0:  # ids[c] >= 0
+            q += p[c] * table_value(qtab, code, ids[c])
+    return q + p0 * q0

@@ -16,7 +16,13 @@ import numpy as np
 from ._jit import njit
 from .config import LearnerConfig
 from .instances import InstanceMemory
-from .kernel import regress, table_value
+from .kernel import (
+    neighbour_weights,
+    normalised_value,
+    normalised_weights,
+    regress,
+    weighted_value,
+)
 from .metric import InputScaler, Metric
 from .neighbours import make_index
 from .schedules import per_instance_alpha
@@ -550,19 +556,7 @@ _TABLE_CODE = {None: -1, "min": -2}  # table_code: an index, mean (-1), min (-2)
 def _value_kernel(ids, d2, qtab, code, q0, w0):
     """kernel.regress for one row: Q = (w0 Q0 + sum_i w_i Q_i) / (w0 + sum_i w_i) over the
     valid neighbours, Q_i from table ``code`` (-1: mean of the tables, -2: their min)."""
-    total = w0
-    acc = 0.0
-    for c in range(len(ids)):
-        if ids[c] < 0:
-            continue
-        w = np.exp(-d2[c])
-        if w > 0.0:
-            v = table_value(qtab, code, ids[c])
-            total += w
-            acc += w * v
-    if total <= 0.0:
-        return q0
-    return (acc + w0 * q0) / total
+    return weighted_value(qtab, code, ids, d2, w0, q0)
 
 
 
@@ -576,22 +570,20 @@ def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0
     n), and if want_gram the Sigma-gradient Gram matrix G = sum_i p_i (Q_i - Q) du_i du_i^T,
     du_i = (x - x_i) / scale, of that table before the update: dQ/dSigma = -G, kernel.py)."""
     n_tab = qtab.shape[0]
+    w = np.empty(len(ids))  # per column, 0 where ids < 0
+    p_full = np.empty(len(ids))
+    p_prior = normalised_weights(w, neighbour_weights(ids, d2, w0, w), w0, p_full)
     n = 0
     for c in range(len(ids)):
         if ids[c] >= 0:
             n += 1
     slots = np.empty(n, np.int64)
-    w = np.empty(n)
-    total = w0
+    p = np.empty(n)
     j = 0
     for c in range(len(ids)):
         if ids[c] >= 0:
-            slots[j] = ids[c]
-            w[j] = np.exp(-d2[c])
-            total += w[j]
+            slots[j], p[j] = ids[c], p_full[c]
             j += 1
-    p = w / total if total > 0.0 else w
-    prior = (w0 / total) * prior_q if total > 0.0 else prior_q
     a_i = np.empty(n)
     for j in range(n):
         if vexp == 0.0:
@@ -608,10 +600,7 @@ def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0
     for t in range(n_tab):
         if table >= 0 and t != table:
             continue
-        q = 0.0
-        for j in range(n):
-            q += p[j] * qtab[t, slots[j]]
-        q += prior
+        q = normalised_value(qtab, t, ids, p_full, p_prior, prior_q)
         err = target - q
         if t == first:
             err0, q0 = err, q
@@ -634,10 +623,4 @@ def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0
             qtab[t, s] += deltas[t, j]
         visits[s] += p[j]
         last_used[s] = stamp
-    p_full = np.zeros(len(ids))
-    j = 0
-    for c in range(len(ids)):
-        if ids[c] >= 0:
-            p_full[c] = p[j]
-            j += 1
     return err0, q0, slots, p_full, deltas, gram

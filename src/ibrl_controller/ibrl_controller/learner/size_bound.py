@@ -23,7 +23,15 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._jit import njit
-from .kernel import regress, table_value
+from .kernel import (
+    kernel_weight,
+    neighbour_weights,
+    normalised_value,
+    normalised_weights,
+    regress,
+    table_value,
+    weighted_mean,
+)
 
 if TYPE_CHECKING:
     from .q_function import QFunction
@@ -277,21 +285,13 @@ def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
     vl = np.empty(k + 1)
     sq = np.empty(k + 1)
     w = np.empty((k + 1, k + 1))
+    wrow = np.empty(k)
+    prow = np.empty(k)
     for r in range(m):
         # Q^{-i}(x_i): kernel regression over i's neighbours (kernel.regress)
-        total = w0
-        wrow = np.empty(k)
-        for c in range(k):
-            wrow[c] = np.exp(-d2[r, c])
-            total += wrow[c]
-        safe = 1.0 if total <= 0.0 else total
-        qm = 0.0
-        for c in range(k):
-            if wrow[c] > 0.0:
-                qm += (wrow[c] / safe) * v[r, c]
-        qm += (w0 / safe) * q0
-        if total <= 0.0:
-            qm = q0
+        total = neighbour_weights(ids[r], d2[r], w0, wrow)
+        p_prior = normalised_weights(wrow, total, w0, prow)
+        qm = normalised_value(qtab, -1, ids[r], prow, p_prior, q0)
         term1 = abs(vi[r] - qm)
         loc[0], vl[0] = slots[r], vi[r]
         for c in range(k):
@@ -312,7 +312,7 @@ def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
                 for j in range(dz):
                     dot += z[loc[a], j] * z[loc[b], j]
                 dd = sq[a] + sq[b] - 2.0 * dot
-                w[a, b] = w[b, a] = np.exp(-max(dd, 0.0)) if dd <= tau2 else 0.0
+                w[a, b] = w[b, a] = kernel_weight(max(dd, 0.0)) if dd <= tau2 else 0.0
         term2 = 0.0
         kcount = 0
         for a in range(1, k + 1):
@@ -326,7 +326,7 @@ def _scores_kernel(slots, ids, d2, qtab, z, tau2, w0, q0):
                 wv += w[a, b] * vl[b]
             if not wt > 0.0:
                 wt = 1.0
-            qj = (wv + w0 * q0) / wt
+            qj = weighted_mean(wv, wt, w0, q0)
             term2 += w[a, 0] * abs(vi[r] - qj) / (wt - w[a, 0])
         out[r] = term1 + term2 / max(kcount, 1)
     return out
