@@ -9,10 +9,12 @@
       (8) keep (s_t, a_t) and its neighbours for the next step
 
 Double estimator (``value_estimator: double``): two value tables on the same instances; each
-step a coin picks table X, which selects a_t (argsup Q_X) and is updated, while the other table
-evaluates Q(s_t, a_t) in the target (van Hasselt's double Q-learning; 'clipped' evaluates with
-min(Q_A, Q_B) instead). This removes the maximisation bias that the argsup over a noisy kernel
-estimate amplifies (stored values drift upward). Acting greedily uses the mean of the tables.
+step a coin picks table X_t, which selects a_t (argsup Q_{X_t}), while the other table evaluates
+Q(s_t, a_t) in the target; that target updates the table the previous step picked, X_{t-1}.
+Where the coins agree this is van Hasselt's double Q-learning; where they differ the updated
+table evaluates the other's argsup. Both keep selection and evaluation apart, which removes the
+maximisation bias that the argsup over a noisy kernel estimate amplifies ('clipped' evaluates
+with min(Q_A, Q_B) instead). Acting greedily uses the mean of the tables.
 """
 
 from __future__ import annotations
