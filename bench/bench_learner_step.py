@@ -57,9 +57,9 @@ class NaiveSearch(BeamSearch):
     tau_k by np.partition), no candidate set, no pruning; the same actions as BeamSearch."""
 
     def candidates(self, state: np.ndarray) -> Candidates:
-        q, (zs, la) = self.q, self.state_part(state)
-        ids = q.memory.alive_ids()  # every instance is a candidate
-        return Candidates(zs, la, ids, True, q.memory.next_birth, q.z_epoch)
+        mem, (zs, la) = self.memory, self.state_part(state)
+        ids = mem.alive_ids()  # every instance is a candidate
+        return Candidates(zs, la, ids, True, mem.next_birth, self.coords.epoch)
 
     def argsup(self, state, table=None, previous=None, cand=None) -> np.ndarray:
         return self.argsup_reference(state, table, previous, cand)
@@ -67,7 +67,8 @@ class NaiveSearch(BeamSearch):
 
 def make_naive(n: int, args) -> IBRLLearner:
     ag = make_learner(n, "brute", args)
-    ag.q.search = NaiveSearch(ag.q)
+    fast = ag.q.search
+    ag.q.search = NaiveSearch(fast.cfg, fast.memory, fast.coords)
     return ag
 
 

@@ -15,18 +15,47 @@ box centre or the previous action), never to full lock, which an empty Q would o
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._jit import njit
+from .coordinates import Coordinates
+from .instances import InstanceMemory
 from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
-from .kernel import kernel_weight, table_value, weighted_mean
+from .kernel import kernel_weight, table_code, table_value, weighted_mean
 
-if TYPE_CHECKING:
-    from .q_function import QFunction
+
+@dataclass(frozen=True, eq=False)
+class SearchSettings:
+    """What the beam search reads of the configuration (LearnerConfig) and the action box."""
+
+    state_dim: int
+    action_low: np.ndarray
+    action_high: np.ndarray
+    k_neighbours: int
+    tau_k: float
+    prior_weight: float
+    prior_q: float
+    candidate_cap: int
+    screen_points: int
+    n_beams: int
+    beam_iters: int
+    beam_resolution: float
+    tie_tolerance: float
+    tie_preference: str
+
+    @property
+    def action_dim(self) -> int:
+        return len(self.action_low)
+
+    @classmethod
+    def from_config(cls, cfg, state_dim: int, action_low, action_high) -> SearchSettings:
+        box = {"state_dim": state_dim, "action_low": action_low, "action_high": action_high}
+        names = [f.name for f in dataclasses.fields(cls) if f.name not in box]
+        return cls(**box, **{name: getattr(cfg, name) for name in names})
 
 
 @dataclass
@@ -35,22 +64,24 @@ class Candidates:
 
     zs: np.ndarray  # z of (s, centre action): z(s, a) = zs + la @ unit(a)
     la: np.ndarray  # (d, action_dim) action columns of L, per unit action
-    ids: np.ndarray  # candidate slots (their z: q.memory.z[ids], unchanged within the step)
+    ids: np.ndarray  # candidate slots (their z: memory.z[ids], unchanged within the step)
     complete: bool  # False if capped (then exact neighbours need an index query)
     birth_cut: int = 0  # memory.next_birth when collected: instances born later are not in ids
-    epoch: int = 0  # q.z_epoch when collected (a re-index invalidates zs and the z)
+    epoch: int = 0  # Coordinates.epoch when collected (a re-index invalidates zs and the z)
 
 
 class BeamSearch:
-    def __init__(self, q: QFunction) -> None:
-        self.q = q
-        cfg, da = q.cfg, q.action_dim
+    """argsup_a Q(s, a) over the shared instance memory, in the shared coordinates."""
+
+    def __init__(self, cfg: SearchSettings, memory: InstanceMemory, coords: Coordinates) -> None:
+        self.cfg, self.memory, self.coords = cfg, memory, coords
+        da = cfg.action_dim
         per_dim = cfg.screen_points if da == 1 else max(3, round(cfg.screen_points ** (1 / da)))
         axis = np.linspace(-1.0, 1.0, per_dim)
         self.grid = np.array(list(itertools.product(axis, repeat=da)), float)  # spread starts
         self.h0 = 1.0 / (per_dim - 1)  # half a grid spacing... doubled on the first success
-        self.half = 0.5 * (q.action_high - q.action_low)
-        self.centre = 0.5 * (q.action_high + q.action_low)
+        self.half = 0.5 * (cfg.action_high - cfg.action_low)
+        self.centre = 0.5 * (cfg.action_high + cfg.action_low)
         self.last_candidates = 0  # diagnostics: candidate-set size of the last call
         self.capped = 0  # how often the candidate cap was hit
         self._cache, self._cache_epoch = None, -1
@@ -60,49 +91,49 @@ class BeamSearch:
         return np.minimum(np.maximum((action - self.centre) / self.half, -1.0), 1.0)  # clip
 
     def from_unit(self, ua: np.ndarray) -> np.ndarray:
-        a = np.maximum(self.centre + self.half * ua, self.q.action_low)
-        return np.minimum(a, self.q.action_high)
+        a = np.maximum(self.centre + self.half * ua, self.cfg.action_low)
+        return np.minimum(a, self.cfg.action_high)
 
     def _action_part(self) -> tuple[np.ndarray, np.ndarray]:
         """(la, z offset of the centre action), fixed between re-indexes (cached per epoch)."""
-        q, ds = self.q, self.q.state_dim
-        if self._cache_epoch != q.z_epoch or self._cache is None:
-            L, sc = q.metric.L, q.scaler
+        co, ds = self.coords, self.cfg.state_dim
+        if self._cache_epoch != co.epoch or self._cache is None:
+            L, sc = co.metric.L, co.scaler
             u_c = (self.centre - sc.offset[ds:]) / sc.scale[ds:]
             self._cache = (L[:, ds:] * (self.half / sc.scale[ds:]), L[:, ds:] @ u_c)
-            self._cache_epoch = q.z_epoch
+            self._cache_epoch = co.epoch
         return self._cache
 
     # ---------------------------------------------------------------- candidates
     def state_part(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(zs, la): z(s, a) = zs + la @ unit(a) for this state."""
-        q, ds = self.q, self.q.state_dim
-        u_s = (state - q.scaler.offset[:ds]) / q.scaler.scale[:ds]
+        co, ds = self.coords, self.cfg.state_dim
+        u_s = (state - co.scaler.offset[:ds]) / co.scaler.scale[:ds]
         la, z_centre = self._action_part()
-        return q.metric.L[:, :ds] @ u_s + z_centre, la
+        return co.metric.L[:, :ds] @ u_s + z_centre, la
 
     def state_part_batch(self, states: np.ndarray) -> np.ndarray:
         """state_part's zs for rows of states (m, state_dim) -> (m, dim)."""
-        q, ds = self.q, self.q.state_dim
-        u_s = (states - q.scaler.offset[:ds]) / q.scaler.scale[:ds]
+        co, ds = self.coords, self.cfg.state_dim
+        u_s = (states - co.scaler.offset[:ds]) / co.scaler.scale[:ds]
         _, z_centre = self._action_part()
-        return u_s @ q.metric.L[:, :ds].T + z_centre
+        return u_s @ co.metric.L[:, :ds].T + z_centre
 
     def candidates(self, state: np.ndarray) -> Candidates:
-        q, cfg = self.q, self.q.cfg
+        co, cfg = self.coords, self.cfg
         zs, la = self.state_part(state)
-        ids, complete = q.index.candidates(zs, cfg.tau_k, cfg.candidate_cap)
+        ids, complete = co.index.candidates(zs, cfg.tau_k, cfg.candidate_cap)
         if not complete:
             self.capped += 1
         self.last_candidates = len(ids)
-        return Candidates(zs, la, ids, complete, q.memory.next_birth, q.z_epoch)
+        return Candidates(zs, la, ids, complete, self.memory.next_birth, co.epoch)
 
     def neighbours_at(self, cand: Candidates, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Exact neighbours (ids (1, k), d2 (1, k)) of (s, action), from the candidates."""
-        q, cfg = self.q, self.q.cfg
+        cfg = self.cfg
         if not cand.complete:
             z = cand.zs + cand.la @ self.to_unit(action)
-            return q.index.query(z[None], cfg.k_neighbours, cfg.tau_k)
+            return self.coords.index.query(z[None], cfg.k_neighbours, cfg.tau_k)
         return self._finish(cand, action, _NO_IDS, False)
 
     def refresh(self, cand: Candidates, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -110,28 +141,28 @@ class BeamSearch:
         added / removed since ``cand`` was collected: the candidates still alive plus every
         instance born since, no index query (an index query if the candidates were capped,
         re-indexed since or too old)."""
-        q, cfg, mem = self.q, self.q.cfg, self.q.memory
-        new = mem.born_since(cand.birth_cut) if cand.epoch == q.z_epoch else None
+        co, cfg, mem = self.coords, self.cfg, self.memory
+        new = mem.born_since(cand.birth_cut) if cand.epoch == co.epoch else None
         if new is None or not cand.complete:
-            return q.index.query(q.to_z(x[None]), cfg.k_neighbours, cfg.tau_k)
-        return self._finish(cand, x[q.state_dim :], new, True)
+            return co.index.query(co.to_z(x[None]), cfg.k_neighbours, cfg.tau_k)
+        return self._finish(cand, x[cfg.state_dim :], new, True)
 
     def _finish(self, cand, action, new, only_kept) -> tuple[np.ndarray, np.ndarray]:
         """The k nearest within tau_k of (s, action) among the candidates (only_kept: those
         still alive and born before the cut) and then ``new``; one compiled call."""
-        q, mem = self.q, self.q.memory
+        cfg, mem = self.cfg, self.memory
         ids, d2 = _finish_at_kernel(
             cand.zs, cand.la, np.asarray(action, np.float64), self.centre, self.half, cand.ids,
-            new, mem.z, mem.alive, mem.birth, cand.birth_cut, only_kept, q.cfg.k_neighbours,
-            q.cfg.tau_k**2,
+            new, mem.z, mem.alive, mem.birth, cand.birth_cut, only_kept, cfg.k_neighbours,
+            cfg.tau_k**2,
         )  # fmt: skip
         return ids[None], d2[None]
 
     # ---------------------------------------------------------------- search
     def _start(self, state, previous, cand) -> tuple[np.ndarray, Candidates]:
         """The preferred action (unit box; ties go to it) and the state's candidates."""
-        pref = np.zeros(self.q.action_dim)
-        if self.q.cfg.tie_preference == "previous" and previous is not None:
+        pref = np.zeros(self.cfg.action_dim)
+        if self.cfg.tie_preference == "previous" and previous is not None:
             pref = self.to_unit(np.asarray(previous, float))
         return pref, (self.candidates(state) if cand is None else cand)
 
@@ -142,7 +173,7 @@ class BeamSearch:
         previous: np.ndarray | None = None,
         cand: Candidates | None = None,
     ) -> np.ndarray:
-        """Greedy action (raw units) for one state; ``table`` as in QFunction.values_of.
+        """Greedy action (raw units) for one state; ``table`` as in InstanceMemory.values.
 
         Stage 1 evaluates Q at a grid of actions spread over the box (one batched evaluation);
         the ``n_beams`` best of them, plus the preferred action, start parallel gradient
@@ -150,13 +181,12 @@ class BeamSearch:
         gradient: steps h * (1, 1/2, ..., 1/32) in one batched evaluation; the best improving
         trial is accepted (h doubles if the full step won) and h shrinks 64x when none improves
         (the maximum along the gradient is then within h/32), until h < beam_resolution."""
-        cfg = self.q.cfg
+        cfg, mem = self.cfg, self.memory
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:  # empty neighbourhood: Q = Q0 everywhere, a tie
             return self.from_unit(pref)
-        q = self.q
         ua = _argsup_kernel(
-            cand.zs, q.memory.z, cand.ids, q.memory.q, q.table_code(table), cand.la, self.grid,
+            cand.zs, mem.z, cand.ids, mem.q, table_code(table, mem.n_tables), cand.la, self.grid,
             pref, cfg.n_beams, cfg.beam_iters, cfg.beam_resolution, cfg.tie_tolerance,
             cfg.tau_k**2, cfg.k_neighbours, cfg.prior_weight, cfg.prior_q, self.h0, _FRACTIONS,
         )  # fmt: skip
@@ -164,11 +194,11 @@ class BeamSearch:
 
     def argsup_reference(self, state, table=None, previous=None, cand=None) -> np.ndarray:
         """argsup in plain numpy (_BeamEvaluator): the reference the kernel is tested against."""
-        cfg = self.q.cfg
+        cfg, mem = self.cfg, self.memory
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:
             return self.from_unit(pref)
-        ev = _BeamEvaluator(cand, self.q.memory.z[cand.ids], self.q.values_of(cand.ids, table), cfg)
+        ev = _BeamEvaluator(cand, mem.z[cand.ids], mem.values(cand.ids, table), cfg)
         grid = np.vstack([pref[None], self.grid])
         qg, gg = ev(grid)
         keep = np.concatenate([[0], 1 + np.argsort(-qg[1:], kind="stable")[: cfg.n_beams]])
@@ -332,7 +362,7 @@ def _argsup_kernel(
     """Beam-search argsup over one state's candidate matrix (BeamSearch.argsup_reference):
     screen pref + grid, refine the n_beams best by normalised-gradient line searches
     (step fractions), ties to the beam nearest pref. Candidates: slots ``ids`` (their z from
-    the memory's z, values from table ``code`` of qtab as QFunction.table_code); rel_c = zs -
+    the memory's z, values from table ``code`` of qtab as kernel.table_code); rel_c = zs -
     z_c. Unit action.
 
     Each batch of actions (the screened ones; one line search's trials) is evaluated in one

@@ -50,6 +50,18 @@ class InstanceMemory:
     def alive_ids(self) -> np.ndarray:
         return np.flatnonzero(self.alive[: self.high])
 
+    def values(self, ids: np.ndarray, table: int | str | None = None) -> np.ndarray:
+        """Values of slots ``ids`` (< 0 reads slot 0): one table (int), 'min' over the tables,
+        or None = their mean."""
+        q, ids = self.q, np.maximum(ids, 0)
+        if isinstance(table, int | np.integer):
+            return q[table, ids]
+        if self.n_tables == 1:
+            return q[0, ids]
+        if table is None:
+            return 0.5 * (q[0, ids] + q[1, ids])
+        return np.minimum(q[0, ids], q[1, ids])  # "min"
+
     def reserve(self, n: int) -> None:
         """Make room for n more instances (doubling), before any state is touched."""
         need = self.high + max(0, n - len(self.free))

@@ -48,10 +48,19 @@ def grad_sigma(p: np.ndarray, values: np.ndarray, q: float, du: np.ndarray) -> n
     return -np.einsum("k,ki,kj->ij", coef, du, du)
 
 
+_TABLE_CODE = {None: -1, "min": -2}  # table_code: an index, the mean (-1), the min (-2)
+
+
+def table_code(table: int | str | None, n_tables: int) -> int:
+    """table_value's ``code`` for a table as InstanceMemory.values names it: an index, the
+    mean (None: -1) or the min ('min': -2) of the tables; 0 when there is one table."""
+    return int(_TABLE_CODE.get(table, table)) if n_tables > 1 else 0
+
+
 @njit(inline=True)
 def table_value(qtab, code, s):
     """Q_s from value table ``code`` (>= 0), the mean of the tables (-1) or their min (-2)
-    (QFunction.values_of, compiled)."""
+    (InstanceMemory.values, compiled)."""
     if code >= 0:
         return qtab[code, s]
     if code == -1:

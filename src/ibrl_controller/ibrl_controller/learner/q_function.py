@@ -14,19 +14,22 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
+from .argsup import BeamSearch, SearchSettings
 from .config import LearnerConfig
+from .coordinates import Coordinates
 from .instances import InstanceMemory
 from .kernel import (
     neighbour_weights,
     normalised_value,
     normalised_weights,
     regress,
+    table_code,
     weighted_value,
 )
 from .metric import InputScaler, Metric
-from .neighbours import make_index
+from .neighbours import BruteIndex, NeighbourIndex, make_index
 from .schedules import per_instance_alpha
-from .size_bound import SizeBound
+from .size_bound import BoundSettings, SizeBound
 
 # listener(kind, slots, delta): kind in {"update", "add", "remove", "reindex"}; delta is the
 # (n_tables, len(slots)) value change for "update", else None.
@@ -108,8 +111,6 @@ class QFunction:
         state_low=None,
         state_high=None,
     ) -> None:
-        from .argsup import BeamSearch  # policy depends on this module
-
         self.cfg = cfg
         self.action_low = check_array("action_low", action_low, (len(np.atleast_1d(action_low)),))
         self.action_high = check_array("action_high", action_high, self.action_low.shape)
@@ -126,25 +127,55 @@ class QFunction:
         self.memory = InstanceMemory(
             self.dim, self.n_tables, cfg.initial_capacity, cfg.max_instances + 2
         )
-        self.index = make_index(self.memory, cfg.neighbour_search, cfg.rebuild_every, cfg.leafsize)
-        self.scaler = InputScaler(
-            s_lo, s_hi, self.action_low, self.action_high, cfg.scaling, cfg.scaling_warmup
+        # the coordinates (scale, L, index) are shared with the components and changed in place
+        self.coords = Coordinates(
+            InputScaler(
+                s_lo, s_hi, self.action_low, self.action_high, cfg.scaling, cfg.scaling_warmup
+            ),
+            Metric(self.dim, cfg, self.action_dim),
+            make_index(self.memory, cfg.neighbour_search, cfg.rebuild_every, cfg.leafsize),
         )
-        self.metric = Metric(self.dim, cfg, self.action_dim)
-        self.size_bound = SizeBound(self, cfg.size_bound_policy, cfg.max_instances, cfg.score_batch)
-        self.search = BeamSearch(self)
+        self.size_bound = SizeBound(
+            BoundSettings.from_config(cfg),
+            self.memory,
+            self.coords,
+            remove=self.remove_instances,
+            store=self._store,
+        )
+        self.search = BeamSearch(
+            SearchSettings.from_config(cfg, self.state_dim, self.action_low, self.action_high),
+            self.memory,
+            self.coords,
+        )
         self.index.set_projection(self._projection(), self._state_block())
         self.stamp = 0  # the agent's step counter (LRU stamps)
         self.alpha = cfg.alpha_initial  # default step size for planner updates (agent sets it)
         self.value_version = 0  # bumped on every value change
         self.structure_version = 0  # bumped on every add/remove/re-index
-        self.z_epoch = 0  # bumped when every z changes (re-index): cached candidates expire
         self._listeners: list[Listener] = []
         self._backup_parity = 0
         self._value_bounds = (
             return_range(cfg.reward_min, cfg.reward_max, cfg.gamma)
             if cfg.clip_values else (-np.inf, np.inf)
         )  # fmt: skip
+
+    # ------------------------------------------------------------------ coordinates
+    @property
+    def scaler(self) -> InputScaler:
+        return self.coords.scaler
+
+    @property
+    def metric(self) -> Metric:
+        return self.coords.metric
+
+    @property
+    def index(self) -> NeighbourIndex | BruteIndex:
+        return self.coords.index
+
+    @property
+    def z_epoch(self) -> int:
+        """Bumped when every z changes (re-index): cached candidates expire."""
+        return self.coords.epoch
 
     # ------------------------------------------------------------------ value bounds
     def value_bounds(self) -> tuple[float, float]:
@@ -173,7 +204,7 @@ class QFunction:
 
     def to_z(self, x: np.ndarray) -> np.ndarray:
         """Whitened coordinates z = L . scale(x): Euclidean distance = kernel metric."""
-        return self.scaler.transform(x) @ self.metric.L.T
+        return self.coords.to_z(x)
 
     def __len__(self) -> int:
         return self.memory.count
@@ -204,22 +235,11 @@ class QFunction:
 
     def values_of(self, ids: np.ndarray, table: int | str | None = None) -> np.ndarray:
         """Instance values: one table (int), 'min' over tables, or None = mean."""
-        q, ids = self.memory.q, np.maximum(ids, 0)
-        if isinstance(table, int | np.integer):
-            return q[table, ids]
-        if self.n_tables == 1:
-            return q[0, ids]
-        if table is None:
-            return 0.5 * (q[0, ids] + q[1, ids])
-        return np.minimum(q[0, ids], q[1, ids])  # "min"
+        return self.memory.values(ids, table)
 
     def table_code(self, table: int | str | None) -> int:
-        """values_of's ``table`` for the compiled kernels (kernel.table_value): an index, the
-        mean (-1) or the min (-2) of the tables; 0 when there is one table."""
-        return int(_TABLE_CODE.get(table, table)) if self.n_tables > 1 else 0
-
-    def mean_values(self, ids: np.ndarray) -> np.ndarray:
-        return self.values_of(ids, None)
+        """values_of's ``table`` for the compiled kernels (kernel.table_code)."""
+        return table_code(table, self.n_tables)
 
     def regress_at(self, ids, d2, table=None) -> tuple[np.ndarray, np.ndarray]:
         return regress(d2, self.values_of(ids, table), self.cfg.prior_q, self.cfg.prior_weight)
@@ -448,7 +468,7 @@ class QFunction:
     def _store(
         self, x: np.ndarray, qv: np.ndarray, visits: np.ndarray, stamp: int, enforce: bool
     ) -> np.ndarray:
-        """add_instances after validation (also the averaging merge's internal path)."""
+        """add_instances after validation (also the size bound's merge)."""
         slots = self.memory.add(x, self.to_z(x), qv, visits, stamp)
         self.index.add(slots)
         self.size_bound.on_added(slots)
@@ -504,7 +524,7 @@ class QFunction:
         """Recompute z for every instance (after Sigma or the scale changed) and rebuild."""
         ids = self.memory.alive_ids()
         self.memory.z[ids] = self.to_z(self.memory.x[ids])
-        self.z_epoch += 1
+        self.coords.epoch += 1
         self.index.set_projection(self._projection(), self._state_block())
         self.index.rebuild()
         self.size_bound.mark_dirty(ids)
@@ -548,8 +568,6 @@ class QFunction:
 
 
 # ---------------------------------------------------------------- compiled kernels (numba)
-
-_TABLE_CODE = {None: -1, "min": -2}  # table_code: an index, mean (-1), min (-2)
 
 
 @njit

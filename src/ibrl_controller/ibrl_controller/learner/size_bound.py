@@ -18,11 +18,14 @@ from __future__ import annotations
 
 import heapq
 from collections import deque
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
 from ._jit import njit
+from .coordinates import Coordinates
+from .instances import InstanceMemory
 from .kernel import (
     kernel_weight,
     neighbour_weights,
@@ -33,18 +36,53 @@ from .kernel import (
     weighted_mean,
 )
 
-if TYPE_CHECKING:
-    from .q_function import QFunction
+# remove(slots); store(x, values, visits, stamp, enforce) -> slots. The Q-function's own
+# storage paths, so that the index, versions and listeners follow every merge and removal.
+Remove = Callable[[np.ndarray], None]
+Store = Callable[[np.ndarray, np.ndarray, np.ndarray, int, bool], np.ndarray]
+
+
+@dataclass(frozen=True)
+class BoundSettings:
+    """What the size bound reads of the configuration (LearnerConfig)."""
+
+    policy: str  # size_bound_policy: average | fifo | lru
+    max_instances: int
+    score_batch: int
+    k_neighbours: int
+    tau_k: float
+    prior_weight: float
+    prior_q: float
+
+    @classmethod
+    def from_config(cls, cfg) -> BoundSettings:
+        return cls(
+            policy=cfg.size_bound_policy,
+            max_instances=cfg.max_instances,
+            score_batch=cfg.score_batch,
+            k_neighbours=cfg.k_neighbours,
+            tau_k=cfg.tau_k,
+            prior_weight=cfg.prior_weight,
+            prior_q=cfg.prior_q,
+        )
 
 
 class SizeBound:
     """Keeps memory.count <= max_instances with the configured policy."""
 
-    def __init__(self, q: QFunction, policy: str, max_instances: int, score_batch: int) -> None:
-        self.q = q
-        self.policy = policy
-        self.max_instances = int(max_instances)
-        self.score_batch = int(score_batch)
+    def __init__(
+        self,
+        cfg: BoundSettings,
+        memory: InstanceMemory,
+        coords: Coordinates,
+        remove: Remove,
+        store: Store,
+    ) -> None:
+        self.cfg, self.memory, self.coords = cfg, memory, coords
+        self.remove, self.store = remove, store
+        self.policy = cfg.policy
+        self.max_instances = int(cfg.max_instances)  # may be lowered at run time (tests)
+        self.score_batch = int(cfg.score_batch)
         self.heap: list[tuple[float, int, int]] = []  # (score, version, slot)
         self.dirty_queue: deque[int] = deque()
         self.fifo: deque[tuple[int, int]] = deque()  # (slot, birth)
@@ -53,7 +91,7 @@ class SizeBound:
 
     # ------------------------------------------------------------------ notifications
     def on_added(self, slots: np.ndarray) -> None:
-        mem = self.q.memory
+        mem = self.memory
         if self.policy == "fifo":
             self.fifo.extend(zip(slots.tolist(), mem.birth[slots].tolist()))
         elif self.policy == "average":
@@ -62,7 +100,7 @@ class SizeBound:
     def mark_dirty(self, slots: np.ndarray) -> None:
         if self.policy != "average":
             return
-        mem = self.q.memory
+        mem = self.memory
         self.dirty_queue.extend(_mark_dirty(slots, mem.alive, mem.dirty).tolist())
 
     # ------------------------------------------------------------------ per step
@@ -70,7 +108,7 @@ class SizeBound:
         """Re-score a bounded batch of dirty instances (called once per control step)."""
         if self.policy != "average" or not self.dirty_queue:
             return
-        if self.q.memory.count < 0.9 * self.max_instances:  # scores matter near the bound only
+        if self.memory.count < 0.9 * self.max_instances:  # scores matter near the bound only
             return
         batch = self._next_dirty(self.score_batch)
         if len(batch):
@@ -78,7 +116,7 @@ class SizeBound:
 
     def _next_dirty(self, n: int) -> np.ndarray:
         """Up to n slots off the dirty queue that are still alive and dirty (oldest first)."""
-        mem, batch = self.q.memory, []
+        mem, batch = self.memory, []
         while self.dirty_queue and len(batch) < n:
             s = self.dirty_queue.popleft()
             if mem.alive[s] and mem.dirty[s]:
@@ -88,11 +126,11 @@ class SizeBound:
     def enforce(self) -> int:
         """Shrink to max_instances; returns how many instances were merged or removed."""
         n = 0
-        while self.q.memory.count > self.max_instances:
+        while self.memory.count > self.max_instances:
             if self.policy == "average":
                 self._average_one()
             else:
-                self.q.remove_instances(np.array([self._victim()], np.int64))
+                self.remove(np.array([self._victim()], np.int64))
                 self.removals += 1
             n += 1
         return n
@@ -100,27 +138,27 @@ class SizeBound:
     # ------------------------------------------------------------------ scores
     def _local_sets(self, slots: np.ndarray):
         """The K neighbours of each slot (itself excluded) and the values involved."""
-        q, mem = self.q, self.q.memory
-        ids, d2 = q.index.query(mem.z[slots], q.cfg.k_neighbours + 1, q.cfg.tau_k)
+        cfg, mem = self.cfg, self.memory
+        ids, d2 = self.coords.index.query(mem.z[slots], cfg.k_neighbours + 1, cfg.tau_k)
         self_hit = ids == slots[:, None]
         ids = np.where(self_hit, -1, ids)
         d2 = np.where(self_hit, np.inf, d2)
-        return ids, d2, q.mean_values(ids), q.mean_values(slots)
+        return ids, d2, mem.values(ids), mem.values(slots)
 
     def scores(self, slots: np.ndarray) -> np.ndarray:
         """Score of each slot (one neighbour query for the batch, then a compiled kernel that
         also drops the self hits and reads the values: _local_sets in the reference)."""
-        q, cfg = self.q, self.q.cfg
-        ids, d2 = q.index.query(q.memory.z[slots], cfg.k_neighbours + 1, cfg.tau_k)
+        cfg, mem = self.cfg, self.memory
+        ids, d2 = self.coords.index.query(mem.z[slots], cfg.k_neighbours + 1, cfg.tau_k)
         return _scores_kernel(
-            slots, ids, d2, q.memory.q, q.memory.z, cfg.tau_k**2, cfg.prior_weight, cfg.prior_q
+            slots, ids, d2, mem.q, mem.z, cfg.tau_k**2, cfg.prior_weight, cfg.prior_q
         )
 
     def scores_reference(self, slots: np.ndarray) -> np.ndarray:
         """The scores in plain numpy (vectorised over the batch): the kernel's reference."""
-        q, mem = self.q, self.q.memory
+        cfg, mem = self.cfg, self.memory
         ids, d2, v, vi = self._local_sets(slots)
-        q_minus, _ = regress(d2, v, q.cfg.prior_q, q.cfg.prior_weight)
+        q_minus, _ = regress(d2, v, cfg.prior_q, cfg.prior_weight)
         term1 = np.abs(vi - q_minus)
         # local set: i (column 0) and its neighbours; pairwise weights among them
         loc = np.concatenate([slots[:, None], ids], axis=1)
@@ -129,11 +167,11 @@ class SizeBound:
         dd = sq[:, :, None] + sq[:, None, :] - 2.0 * (zl @ zl.transpose(0, 2, 1))
         valid = loc >= 0
         w = np.exp(-np.maximum(dd, 0.0))
-        w *= (dd <= q.cfg.tau_k**2) & valid[:, :, None] & valid[:, None, :]
+        w *= (dd <= cfg.tau_k**2) & valid[:, :, None] & valid[:, None, :]
         vl = np.where(valid, np.concatenate([vi[:, None], v], axis=1), 0.0)
-        wj_tot = w.sum(axis=2) + q.cfg.prior_weight  # W_j over the local set
+        wj_tot = w.sum(axis=2) + cfg.prior_weight  # W_j over the local set
         wj_tot = np.where(wj_tot > 0, wj_tot, 1.0)  # rows of missing neighbours
-        qj = (np.einsum("mab,mb->ma", w, vl) + q.cfg.prior_weight * q.cfg.prior_q) / wj_tot
+        qj = (np.einsum("mab,mb->ma", w, vl) + cfg.prior_weight * cfg.prior_q) / wj_tot
         wji = w[:, 1:, 0]  # weight of i at each neighbour j
         term2_j = wji * np.abs(vi[:, None] - qj[:, 1:]) / (wj_tot[:, 1:] - wji)
         kcount = np.maximum(valid[:, 1:].sum(axis=1), 1)
@@ -141,7 +179,7 @@ class SizeBound:
         return term1 + term2
 
     def _rescore(self, slots: np.ndarray) -> None:
-        mem = self.q.memory
+        mem = self.memory
         sc = self.scores(slots)
         mem.score[slots] = sc
         mem.score_version[slots] += 1
@@ -152,7 +190,7 @@ class SizeBound:
             self._compact_heap()
 
     def _compact_heap(self) -> None:
-        mem = self.q.memory
+        mem = self.memory
         ids = mem.alive_ids()
         ids = ids[np.isfinite(mem.score[ids])]
         self.heap = list(
@@ -162,7 +200,7 @@ class SizeBound:
 
     def lowest(self) -> int:
         """Slot with the lowest (fresh) score; dirty tops are re-scored first (bounded)."""
-        mem = self.q.memory
+        mem = self.memory
         for _ in range(4):  # rounds of re-scoring stale tops, batched (one vectorised call)
             stale = []
             while self.heap and len(stale) < 4 * self.score_batch:
@@ -190,12 +228,12 @@ class SizeBound:
 
     # ------------------------------------------------------------------ operations
     def _average_one(self) -> None:
-        q, mem = self.q, self.q.memory
+        mem = self.memory
         i = self.lowest()
         # its nearest other instance; within tau_k first (a bounded search, ~4x cheaper than an
         # unbounded one), beyond only if there is none
-        for radius in (q.cfg.tau_k, np.inf):
-            ids, _ = q.index.query(mem.z[i][None], 2, radius)
+        for radius in (self.cfg.tau_k, np.inf):
+            ids, _ = self.coords.index.query(mem.z[i][None], 2, radius)
             j = int(ids[0, 1]) if ids[0, 0] == i else int(ids[0, 0])
             if j >= 0:
                 break
@@ -205,19 +243,20 @@ class SizeBound:
 
     def _merge(self, i: int, j: int) -> int:
         """Replace instances i and j by one at their midpoint with the mean value."""
-        q, mem = self.q, self.q.memory
+        mem = self.memory
         pair = np.array([i, j], np.int64)
         x_new = ((mem.x[i] + mem.x[j]) / 2.0)[None]  # = mean of the pair, bit for bit
         q_new = ((mem.q[:, i] + mem.q[:, j]) / 2.0)[:, None]
         visits = np.array([mem.visits[i] + mem.visits[j]])
         last = int(max(mem.last_used[i], mem.last_used[j]))
-        q.remove_instances(pair)
-        slot = q._store(x_new, q_new, visits, last, enforce=False)  # finite by construction
+        self.remove(pair)
+        # finite by construction; no nested enforce (enforce's loop bounds the size)
+        slot = self.store(x_new, q_new, visits, last, False)
         self.merges += 1
         return int(slot[0])
 
     def _victim(self) -> int:
-        mem = self.q.memory
+        mem = self.memory
         if self.policy == "fifo":
             while self.fifo:
                 s, b = self.fifo.popleft()
