@@ -9,8 +9,8 @@ Public API:
     save_learner, load_learner, CheckpointError
 """
 
-from .agent import IBRLLearner, LearnerStats
-from .checkpoint import CheckpointError, load_learner, save_learner
+from .agent import IBRLLearner, LearnerStats, load_learner, save_learner
+from .checkpoint import CheckpointError
 from .config import ConfigError, LearnerConfig
 from .gym_agent import IBRLAgent
 from .q_function import InstanceView, QFunction

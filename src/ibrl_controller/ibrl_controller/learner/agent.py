@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import checkpoint
 from .argsup import Candidates
 from .config import LearnerConfig
 from .q_function import QFunction, check_array, check_scalar
@@ -360,12 +361,16 @@ class IBRLLearner:
         self._trace_birth = np.array(state["trace_birth"], dtype=np.int64)
 
     def save(self, path: str | Path) -> None:
-        from .checkpoint import save_learner
-
-        save_learner(self, path)
+        checkpoint.save_learner(self, path)
 
     @classmethod
     def load(cls, path: str | Path) -> IBRLLearner:
-        from .checkpoint import load_learner
+        return checkpoint.load_learner(path, lambda d, lo, hi, cfg: cls(d, lo, hi, cfg, seed=0))
 
-        return load_learner(path)
+
+def load_learner(path: str | Path) -> IBRLLearner:
+    """The IBRLLearner saved at `path` (checkpoint.py); CheckpointError if it cannot be used."""
+    return IBRLLearner.load(path)
+
+
+save_learner = checkpoint.save_learner

@@ -14,15 +14,17 @@ import json
 import os
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from .config import ConfigError, LearnerConfig
 
-if TYPE_CHECKING:
-    from .agent import IBRLLearner
+# (state_dim, action_low, action_high, config) -> a fresh learner to restore into; the agent
+# passes its own class, so this module never imports the agent (no import cycle)
+NewLearner = Callable[[int, list, list, LearnerConfig], Any]
 
 FORMAT = "ibrl-learner"
 FORMAT_VERSION = 1
@@ -50,7 +52,8 @@ def _collect(prefix: str, arrays: dict, meta: dict) -> dict:
     return d
 
 
-def save_learner(agent: IBRLLearner, path: str | Path) -> None:
+def save_learner(agent, path: str | Path) -> None:
+    """Write `agent` (an IBRLLearner) to `path`, atomically."""
     path = Path(path)
     q = agent.q
     problem = q.value_problem()
@@ -118,9 +121,8 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o)}")
 
 
-def load_learner(path: str | Path) -> IBRLLearner:
-    from .agent import IBRLLearner
-
+def load_learner(path: str | Path, new_learner: NewLearner):
+    """The learner saved at `path`, restored into ``new_learner(...)``'s fresh learner."""
     path = Path(path)
 
     def fail(reason: str) -> CheckpointError:
@@ -149,9 +151,7 @@ def load_learner(path: str | Path) -> IBRLLearner:
     try:
         cfg = LearnerConfig.from_dict(meta["config"])
         spec, ag = meta["spec"], meta["agent"]
-        agent = IBRLLearner(
-            int(spec["state_dim"]), spec["action_low"], spec["action_high"], cfg, seed=0
-        )
+        agent = new_learner(int(spec["state_dim"]), spec["action_low"], spec["action_high"], cfg)
         q = agent.q
         values = meta["values"]
         q.scaler.mode = spec["scaling_mode"]
