@@ -29,7 +29,7 @@ dpsi/dt = V sin(delta) / W about the rear axle.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_discrete_are
@@ -37,15 +37,9 @@ from scipy.linalg import solve_discrete_are
 from highway_sim.handcoded import DEFAULT_WHEELBASE, _interp_preview
 from highway_sim.track import Track
 from highway_sim.track_library import resolve_track
+from highway_sim.validation import param, validate
 
-
-def _check_gains(obj) -> None:
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be a finite number, got {v!r}")
-        if v < 0.0:
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be >= 0, got {v!r}")
+_MESSAGE = "{owner}.{name} must be {failed}, got {value!r}"
 
 
 @dataclass(frozen=True)
@@ -53,13 +47,13 @@ class StanleyGains:
     """Starting values: k, k_soft as in Hoffmann et al. 2007 (k_soft = 1 m/s keeps the gain
     finite at low speed); the yaw damping starts small. Tuned values: docs/results.md."""
 
-    k: float = 2.5  # [1/s] cross-track gain
-    k_soft: float = 1.0  # [m/s] softening speed
-    k_yaw: float = 0.05  # [s] yaw-rate damping
-    k_speed: float = 1.0  # [1/s] speed P gain (as the hand-coded controller)
+    k: float = param(2.5, "[1/s] cross-track gain", ge=0.0)
+    k_soft: float = param(1.0, "[m/s] softening speed", ge=0.0)
+    k_yaw: float = param(0.05, "[s] yaw-rate damping", ge=0.0)
+    k_speed: float = param(1.0, "[1/s] speed P gain (as the hand-coded controller)", ge=0.0)
 
     def __post_init__(self) -> None:
-        _check_gains(self)
+        validate(self, _MESSAGE)
 
 
 @dataclass(frozen=True)
@@ -67,12 +61,12 @@ class PurePursuitGains:
     """Starting values: a look-ahead of ~1 s of travel, at least 5 m (common practice; Coulter
     leaves L_d to the user: short = tight tracking and oscillation, long = smooth, cuts corners)."""
 
-    lookahead_time: float = 1.0  # [s] L_d = lookahead_time * V ...
-    lookahead_min: float = 5.0  # [m] ... but at least this
-    k_speed: float = 1.0
+    lookahead_time: float = param(1.0, "[s] L_d = lookahead_time * V ...", ge=0.0)
+    lookahead_min: float = param(5.0, "[m] ... but at least this", ge=0.0)
+    k_speed: float = param(1.0, "[1/s] speed P gain", ge=0.0)
 
     def __post_init__(self) -> None:
-        _check_gains(self)
+        validate(self, _MESSAGE)
 
 
 @dataclass(frozen=True)
@@ -80,13 +74,15 @@ class LQRGains:
     """r: steering weight against the task's cost on (y, e); preview_time: the curvature the
     feed-forward uses, taken V * preview_time ahead (as the hand-coded controller)."""
 
-    r: float = 1.0  # [1/rad^2] R of the LQR cost, relative to Q = diag(1, c^2)
-    heading_weight: float = 5.0  # c of the task's reward (Q = diag(1, c^2)); not tuned
-    preview_time: float = 0.05  # [s]
-    k_speed: float = 1.0
+    r: float = param(1.0, "[1/rad^2] R of the LQR cost, relative to Q = diag(1, c^2)", ge=0.0)
+    heading_weight: float = param(
+        5.0, "c of the task's reward (Q = diag(1, c^2)); not tuned", ge=0.0
+    )
+    preview_time: float = param(0.05, "[s] curvature feed-forward look-ahead time", ge=0.0)
+    k_speed: float = param(1.0, "[1/s] speed P gain", ge=0.0)
 
     def __post_init__(self) -> None:
-        _check_gains(self)
+        validate(self, _MESSAGE)
 
 
 class _TrackCache:

@@ -7,94 +7,65 @@ agree. Keys the core does not know (the node's own) are returned separately, not
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from highway_sim.dynamics import DYNAMICS_NAMES, ComplexParams, SimpleParams
+from highway_sim.validation import FieldError, field_specs, param, validate
 
 NODE_NAME = "highway_sim_node"
-
-
-def _f(default: Any, doc: str) -> Any:
-    """A dataclass field with its description (the node's ROS parameter descriptions)."""
-    return field(default=default, metadata={"doc": doc})
 
 
 @dataclass(frozen=True)
 class SimConfig:
     """Everything that defines a trial (Section 3: lane following for at most 200 s)."""
 
-    track: str = _f("oval", "built-in name (track_library.TRACK_NAMES) or a track .yaml path")
-    dynamics: str = _f("simple", "'simple' | 'complex'")
-    speed: float = _f(25.0, "[m/s] target speed; also the initial speed")
-    dt: float = _f(0.1, "[s] control period (10 Hz)")
-    max_trial_time: float = _f(200.0, "[s] the paper's trial length")
-    seed: int = _f(0, "seeds the sequence of trial seeds")
+    track: str = param("oval", "built-in name (track_library.TRACK_NAMES) or a track .yaml path")
+    dynamics: str = param("simple", "'simple' | 'complex'", choices=DYNAMICS_NAMES)
+    speed: float = param(25.0, "[m/s] target speed; also the initial speed", gt=0.0)
+    dt: float = param(0.1, "[s] control period (10 Hz)", gt=0.0)
+    max_trial_time: float = param(200.0, "[s] the paper's trial length", gt=0.0)
+    seed: int = param(0, "seeds the sequence of trial seeds", ge=0)
     # reward (r = -(y^2 + (c e)^2) dt per step; off_road_penalty when |y| > road_half_width)
-    heading_weight: float = _f(5.0, "c in the reward -(y^2 + (c e)^2) dt")
-    off_road_penalty: float = _f(-10.0, "reward of the step that leaves the road")
-    road_half_width: float = _f(2.0, "[m] |lateral offset| beyond which the car is off the road")
+    heading_weight: float = param(5.0, "c in the reward -(y^2 + (c e)^2) dt", ge=0.0)
+    off_road_penalty: float = param(-10.0, "reward of the step that leaves the road")
+    road_half_width: float = param(
+        2.0, "[m] |lateral offset| beyond which the car is off the road", gt=0.0
+    )
     # initial state: centreline at a random (or fixed) arc length, small perturbation
-    random_start: bool = _f(True, "start at a seeded random arc length (else start_arc_length)")
-    start_arc_length: float = _f(0.0, "[m] used when random_start is false")
-    initial_lateral_offset_max: float = _f(0.5, "[m] y0 ~ U(-max, max)")
-    initial_heading_error_max: float = _f(0.02, "[rad] e0 ~ U(-max, max)")
+    random_start: bool = param(True, "start at a seeded random arc length (else start_arc_length)")
+    start_arc_length: float = param(0.0, "[m] used when random_start is false")
+    initial_lateral_offset_max: float = param(
+        0.5, "[m] y0 ~ U(-max, max); < road_half_width", ge=0.0
+    )
+    initial_heading_error_max: float = param(0.02, "[rad] e0 ~ U(-max, max)", ge=0.0)
     # curvature preview: distances ahead along the centreline
-    preview_distance: tuple[float, ...] = _f(
-        (5.0, 10.0, 20.0, 40.0), "[m] distances ahead at which curvature is previewed"
+    preview_distance: tuple[float, ...] = param(
+        (5.0, 10.0, 20.0, 40.0), "[m] distances ahead at which curvature is previewed", ge=0.0
     )
     # actuator limits the simulator clamps commands to
-    max_steering: float = _f(0.15, "[rad] road-wheel angle")
-    min_acceleration: float = _f(-8.0, "[m/s^2]")
-    max_acceleration: float = _f(3.0, "[m/s^2]")
+    max_steering: float = param(0.15, "[rad] road-wheel angle", gt=0.0)
+    min_acceleration: float = param(-8.0, "[m/s^2]", le=0.0)
+    max_acceleration: float = param(3.0, "[m/s^2]", ge=0.0)
     # vehicle
-    wheelbase: float = _f(2.8, "[m] W of the simple model")
-    vehicle_params_file: str = _f(
+    wheelbase: float = param(2.8, "[m] W of the simple model", gt=0.0)
+    vehicle_params_file: str = param(
         "", "complex-model YAML (config/vehicle_complex.yaml); '' = defaults"
     )
     # traffic (docs/traffic.md): opt-in; '' = lane following alone, as in Section 3
-    scenario: str = _f(
+    scenario: str = param(
         "", "traffic scenario for vehicle tracking: a config/scenarios name or a .yaml path "
         "(its track, speed and max_trial_time replace those above); '' = no traffic"
     )
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "preview_distance", tuple(float(d) for d in self.preview_distance))
-        positive = ("speed", "dt", "max_trial_time", "road_half_width", "max_steering", "wheelbase")
-        for name in positive:
-            v = getattr(self, name)
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or not (math.isfinite(v) and v > 0.0)
-            ):
-                raise ValueError(f"SimConfig.{name} must be a finite number > 0, got {v!r}")
-        nonneg = ("heading_weight", "initial_lateral_offset_max", "initial_heading_error_max")
-        for name in (*nonneg, "off_road_penalty", "start_arc_length"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"SimConfig.{name} must be a finite number, got {v!r}")
-            if name in nonneg and v < 0.0:
-                raise ValueError(f"SimConfig.{name} must be >= 0, got {v!r}")
-        if not (self.min_acceleration <= 0.0 <= self.max_acceleration):
-            raise ValueError("SimConfig: need min_acceleration <= 0 <= max_acceleration")
-        if self.dynamics not in DYNAMICS_NAMES:
-            raise ValueError(
-                f"SimConfig.dynamics: unknown {self.dynamics!r}; valid: {', '.join(DYNAMICS_NAMES)}"
-            )
-        if not isinstance(self.scenario, str):
-            raise ValueError(f"SimConfig.scenario must be a string, got {self.scenario!r}")
-        if not isinstance(self.track, str) or not self.track:
+        validate(self, "SimConfig.{name} must be {rule}, got {value!r}")
+        if not self.track:
             raise ValueError(f"SimConfig.track must be a track name or path, got {self.track!r}")
-        if any(not math.isfinite(d) or d < 0.0 for d in self.preview_distance):
-            raise ValueError("SimConfig.preview_distance must hold finite distances >= 0")
-        if not isinstance(self.seed, int) or isinstance(self.seed, bool) or self.seed < 0:
-            raise ValueError(f"SimConfig.seed must be an int >= 0, got {self.seed!r}")
         if self.initial_lateral_offset_max >= self.road_half_width:
             raise ValueError("SimConfig.initial_lateral_offset_max must be < road_half_width")
 
@@ -123,25 +94,19 @@ def ros_parameters(data: Any, node: str = NODE_NAME) -> dict:
 
 def sim_config_from_params(params: Mapping[str, Any]) -> SimConfig:
     """SimConfig from ROS-style parameters (names = SimConfig fields); keys that are not
-    SimConfig fields (the node's own parameters) are ignored: see unknown_params."""
-    known = {f.name for f in fields(SimConfig)}
+    SimConfig fields (the node's own parameters) are ignored: see unknown_params. An int is
+    taken for a float (ROS would reject 25 for a double)."""
+    specs = {s.name: s for s in field_specs(SimConfig)}
     kwargs = {}
     for key, value in params.items():
-        if key not in known:
+        if key not in specs:
             continue
-        default = SimConfig.__dataclass_fields__[key].default
-        if key == "preview_distance":
-            if not isinstance(value, list | tuple) or not value:
-                raise ValueError("parameter 'preview_distance' must be a non-empty list of floats")
-            value = tuple(value)
-        elif isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise ValueError(f"parameter {key!r} must be true or false, got {value!r}")
-        elif isinstance(default, float) and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)  # ROS would reject 25 for a double; be lenient here
-        elif isinstance(default, str) and not isinstance(value, str):
-            raise ValueError(f"parameter {key!r} must be a string, got {value!r}")
-        kwargs[key] = value
+        if key == "preview_distance" and (not isinstance(value, list | tuple) or not value):
+            raise ValueError("parameter 'preview_distance' must be a non-empty list of floats")
+        try:
+            kwargs[key] = specs[key].coerce(value, full=False)
+        except FieldError as exc:
+            raise ValueError(f"parameter {key!r} must be {exc.rule}, got {value!r}") from None
     return SimConfig(**kwargs)
 
 
@@ -172,10 +137,8 @@ def check_fields(data: Any, known, where: str) -> Mapping:
 
 def _dataclass_from_mapping(cls: type, data: Any, where: str) -> Any:
     data = check_fields({} if data is None else data, {f.name for f in fields(cls)}, where)
-    values = {k: float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-              for k, v in data.items()}  # fmt: skip
     try:
-        return cls(**values)
+        return cls(**data)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{where}: {exc}") from exc
 

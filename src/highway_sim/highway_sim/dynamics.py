@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Protocol
 
+from highway_sim.validation import param, validate
+
 DYNAMICS_NAMES: tuple[str, ...] = ("simple", "complex")
 GRAVITY = 9.81
 
@@ -54,11 +56,7 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
-def _check_params(obj: object) -> None:
-    for f in fields(obj):  # type: ignore[arg-type]
-        v = getattr(obj, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"{type(obj).__name__}.{f.name} must be a finite number, got {v!r}")
+_MESSAGE = "{owner}.{name} must be {failed}, got {value!r}"
 
 
 # ----------------------------------------------------------------------------------------------
@@ -66,13 +64,13 @@ def _check_params(obj: object) -> None:
 # ----------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class SimpleParams:
-    wheelbase: float = 2.8  # [m] W in the paper
-    substep: float = 0.05  # [s] quadrature interval; 3 Gauss points each: exact to rounding
+    wheelbase: float = param(2.8, "[m] W in the paper", gt=0.0)
+    substep: float = param(
+        0.05, "[s] quadrature interval; 3 Gauss points each: exact to rounding", gt=0.0
+    )
 
     def __post_init__(self) -> None:
-        _check_params(self)
-        if self.wheelbase <= 0.0 or self.substep <= 0.0:
-            raise ValueError("SimpleParams: wheelbase and substep must be > 0")
+        validate(self, _MESSAGE)
 
 
 _G3 = ((0.5 - math.sqrt(15.0) / 10.0, 5.0 / 18.0), (0.5, 8.0 / 18.0))
@@ -142,41 +140,33 @@ class SimpleDynamics:
 class ComplexParams:
     """Mid-size sedan; sources of each value in config/vehicle_complex.yaml."""
 
-    mass: float = 1573.0  # [kg]
-    yaw_inertia: float = 2873.0  # [kg m^2]
-    lf: float = 1.10  # [m] CG to front axle
-    lr: float = 1.58  # [m] CG to rear axle
-    cornering_stiffness_front: float = 160000.0  # [N/rad] per axle (2 x 80000)
-    cornering_stiffness_rear: float = 160000.0  # [N/rad] per axle
-    mu: float = 1.0  # [-] peak tyre-road friction, dry asphalt
-    pacejka_c: float = 1.9  # [-] magic formula shape factor
-    pacejka_e: float = 0.97  # [-] magic formula curvature factor
-    steering_time_constant: float = 0.1  # [s] first-order steering actuator lag
-    steering_rate_limit: float = 0.35  # [rad/s] road-wheel angle rate
-    drive_time_constant: float = 0.3  # [s] powertrain lag
-    brake_time_constant: float = 0.15  # [s] brake hydraulics lag
-    max_drive_power: float = 150000.0  # [W]
-    brake_bias_front: float = 0.6  # [-] share of braking force on the front axle
-    drag_coefficient: float = 0.30  # [-] Cd
-    frontal_area: float = 2.2  # [m^2]
-    air_density: float = 1.225  # [kg/m^3]
-    rolling_resistance: float = 0.015  # [-]
-    blend_speed_low: float = 3.0  # [m/s] purely kinematic below
-    blend_speed_high: float = 5.0  # [m/s] purely dynamic above
-    substep: float = 0.01  # [s] RK4 step
+    mass: float = param(1573.0, "[kg]", gt=0.0)
+    yaw_inertia: float = param(2873.0, "[kg m^2]", gt=0.0)
+    lf: float = param(1.10, "[m] CG to front axle", gt=0.0)
+    lr: float = param(1.58, "[m] CG to rear axle", gt=0.0)
+    cornering_stiffness_front: float = param(160000.0, "[N/rad] per axle (2 x 80000)")
+    cornering_stiffness_rear: float = param(160000.0, "[N/rad] per axle")
+    mu: float = param(1.0, "[-] peak tyre-road friction, dry asphalt", gt=0.0)
+    pacejka_c: float = param(1.9, "[-] magic formula shape factor")
+    pacejka_e: float = param(0.97, "[-] magic formula curvature factor")
+    steering_time_constant: float = param(0.1, "[s] first-order steering actuator lag", gt=0.0)
+    steering_rate_limit: float = param(0.35, "[rad/s] road-wheel angle rate")
+    drive_time_constant: float = param(0.3, "[s] powertrain lag", gt=0.0)
+    brake_time_constant: float = param(0.15, "[s] brake hydraulics lag", gt=0.0)
+    max_drive_power: float = param(150000.0, "[W]")
+    brake_bias_front: float = param(0.6, "[-] share of braking force on the front axle")
+    drag_coefficient: float = param(0.30, "[-] Cd")
+    frontal_area: float = param(2.2, "[m^2]")
+    air_density: float = param(1.225, "[kg/m^3]")
+    rolling_resistance: float = param(0.015, "[-]")
+    blend_speed_low: float = param(3.0, "[m/s] purely kinematic below", gt=0.0)
+    blend_speed_high: float = param(5.0, "[m/s] purely dynamic above (> blend_speed_low)")
+    substep: float = param(0.01, "[s] RK4 step", gt=0.0)
 
     def __post_init__(self) -> None:
-        _check_params(self)
-        for name in ("mass", "yaw_inertia", "lf", "lr", "mu", "substep"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"ComplexParams.{name} must be > 0")
-        if not self.blend_speed_high > self.blend_speed_low > 0.0:
+        validate(self, _MESSAGE)
+        if not self.blend_speed_high > self.blend_speed_low:
             raise ValueError("ComplexParams: need blend_speed_high > blend_speed_low > 0")
-        if (
-            min(self.steering_time_constant, self.drive_time_constant, self.brake_time_constant)
-            <= 0
-        ):
-            raise ValueError("ComplexParams: actuator time constants must be > 0")
 
     @property
     def wheelbase(self) -> float:

@@ -20,6 +20,7 @@ from pathlib import Path
 import yaml
 
 from highway_sim.dynamics import ComplexParams, SimpleParams
+from highway_sim.validation import param, validate
 
 
 @dataclass(frozen=True)
@@ -27,18 +28,15 @@ class HandcodedGains:
     """Defaults: tuned by `python -m highway_sim.tune` on all built-in tracks at 15/25/35 m/s
     with simple dynamics (docs/simulator.md); `default_gains("complex")` for the complex car."""
 
-    k_lateral: float = 0.1657  # [rad/m] steering per metre of lateral offset
-    k_heading: float = 1.167  # [rad/rad] steering per radian of heading error
-    preview_time: float = 0.0403  # [s] curvature feed-forward taken speed * preview_time ahead
-    k_speed: float = 1.0  # [1/s] acceleration per m/s of speed error
+    k_lateral: float = param(0.1657, "[rad/m] steering per metre of lateral offset", ge=0.0)
+    k_heading: float = param(1.167, "[rad/rad] steering per radian of heading error", ge=0.0)
+    preview_time: float = param(
+        0.0403, "[s] curvature feed-forward taken speed * preview_time ahead", ge=0.0
+    )
+    k_speed: float = param(1.0, "[1/s] acceleration per m/s of speed error", ge=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"HandcodedGains.{f.name} must be a finite number, got {v!r}")
-            if v < 0.0:
-                raise ValueError(f"HandcodedGains.{f.name} must be >= 0, got {v!r}")
+        validate(self, "HandcodedGains.{name} must be {failed}, got {value!r}")
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}
@@ -63,11 +61,7 @@ def gains_from_params(params) -> HandcodedGains:
     """HandcodedGains from a mapping of gain names (e.g. ROS parameters); other keys ignored,
     missing gains keep the simple model's defaults."""
     known = {f.name for f in fields(HandcodedGains)}
-    values = {}
-    for k, v in params.items():
-        if k in known:
-            values[k] = float(v) if isinstance(v, int) and not isinstance(v, bool) else v
-    return HandcodedGains(**values)
+    return HandcodedGains(**{k: v for k, v in params.items() if k in known})
 
 
 def load_handcoded_gains(path: str | Path, dynamics: str = "simple") -> HandcodedGains:

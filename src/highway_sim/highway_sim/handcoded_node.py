@@ -7,14 +7,22 @@ Subscribes /vehicle/state and /lane/geometry, answers every complete step on
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 from rclpy.node import Node
 
 from highway_sim import msg_checks, ros_convert
 from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.handcoded import HandcodedController, load_handcoded_gains
-from highway_sim.ros import STATE_QOS, declare_parameters, node_main, refuse_unknown_parameters
+from highway_sim.ros import (
+    STATE_QOS,
+    declare_dataclass,
+    node_main,
+    read_dataclass,
+    refuse_unknown_parameters,
+)
 from highway_sim.step_sync import StepSynchronizer
+from highway_sim.validation import param, validate
 from ibrl_msgs.msg import LaneGeometry, VehicleCommand, VehicleState
 
 
@@ -73,16 +81,20 @@ class StepAnsweringNode(Node):
         self.pub.publish(self.last_command)
 
 
-NODE_PARAMETERS = {
-    "gains_file": ("", "gains YAML (config/handcoded.yaml); '' = the tuned defaults"),
-}
+@dataclass(frozen=True)
+class HandcodedNodeOptions:
+    gains_file: str = param("", "gains YAML (config/handcoded.yaml); '' = the tuned defaults")
+
+    def __post_init__(self) -> None:
+        validate(self, "parameter {name!r} must be {rule}, got {value!r}")
 
 
 class HandcodedControllerNode(StepAnsweringNode):
     def __init__(self, **kwargs):
         super().__init__("handcoded_controller", **kwargs)
-        path = declare_parameters(self, NODE_PARAMETERS)["gains_file"]
+        declare_dataclass(self, HandcodedNodeOptions)
         refuse_unknown_parameters(self, "gains_file only")
+        path = HandcodedNodeOptions(**read_dataclass(self, HandcodedNodeOptions)).gains_file
         # one controller per dynamics model: each has its own tuned gains
         self.controllers = {
             dyn: HandcodedController(load_handcoded_gains(path, dyn) if path else None)

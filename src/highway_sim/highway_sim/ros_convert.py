@@ -14,7 +14,6 @@ from builtin_interfaces.msg import Time
 from rosgraph_msgs.msg import Clock
 
 from highway_sim.observation import Observation, TrackingObservation
-from highway_sim.simulator import SimConfig
 from ibrl_msgs.msg import (
     LaneGeometry,
     Reward,
@@ -38,7 +37,6 @@ __all__ = [
     "VehicleState",
     "clock_msg",
     "command_msg",
-    "core_parameter_defaults",
     "lane_msg",
     "reward_msg",
     "road_msg",
@@ -55,17 +53,6 @@ def stamp(t: float) -> Time:
     """Simulation time [s] -> builtin_interfaces/Time (exact to the nanosecond)."""
     ns = round(t * 1e9)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-def core_parameter_defaults() -> dict[str, tuple[object, str]]:
-    """ROS parameters mirroring SimConfig's fields: name -> (default, description)."""
-    out = {}
-    for f in dataclasses.fields(SimConfig):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        if isinstance(default, tuple):
-            default = [float(v) for v in default]
-        out[f.name] = (default, f.metadata.get("doc", ""))
-    return out
 
 
 def state_msg(obs, t: float) -> VehicleState:

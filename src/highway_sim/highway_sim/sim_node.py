@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass
 
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
@@ -38,53 +38,45 @@ from highway_sim.dynamics import DYNAMICS_NAMES
 from highway_sim.ros import (
     LATCHED_QOS,
     STATE_QOS,
-    declare_parameters,
+    declare_dataclass,
     node_main,
+    read_dataclass,
     refuse_unknown_parameters,
 )
 from highway_sim.schedule import TrialSchedule
-from highway_sim.simulator import Simulator, sim_config_from_params
+from highway_sim.simulator import SimConfig, Simulator, sim_config_from_params
 from highway_sim.track_library import TRACK_NAMES
+from highway_sim.validation import param, validate
 from ibrl_msgs.msg import VehicleCommand
 from ibrl_msgs.srv import ResetTrial
 
 WARN_THROTTLE = 5.0  # [s] between repeats of one bad-input warning
 
 
-def _opt(default, doc: str):
-    return field(default=default, metadata={"doc": doc})
-
-
 @dataclass(frozen=True)
 class NodeOptions:
     """The node's own parameters (the core's come from SimConfig); validated at start."""
 
-    mode: str = _opt("lockstep", "lockstep | realtime")
-    publish_clock: bool = _opt(True, "publish /clock with the simulation time")
-    resend_period: float = _opt(0.5, "[s] lockstep: re-send a state unanswered this long")
-    command_timeout: float = _opt(0.5, "[s] realtime: coast, steer straight after this long")
-    max_trials: int = _opt(0, "stop stepping after this many trials (0 = run forever)")
-    road_spacing: float = _opt(2.0, "[m] sample spacing of the /sim/road polyline")
-    schedule_tracks: tuple = _opt(("",), "tracks cycled over trials ([''] = parameter 'track')")
-    schedule_speeds: tuple = _opt((0.0,), "[m/s] speeds cycled ([0.0] = parameter 'speed')")
-    schedule_order: str = _opt("cycle", "cycle | random (seeded by 'seed')")
+    mode: str = param("lockstep", "lockstep | realtime", choices=("lockstep", "realtime"))
+    publish_clock: bool = param(True, "publish /clock with the simulation time")
+    resend_period: float = param(0.5, "[s] lockstep: re-send a state unanswered this long", gt=0.0)
+    command_timeout: float = param(
+        0.5, "[s] realtime: coast, steer straight after this long", gt=0.0
+    )
+    max_trials: int = param(0, "stop stepping after this many trials (0 = run forever)", ge=0)
+    road_spacing: float = param(2.0, "[m] sample spacing of the /sim/road polyline", gt=0.0)
+    schedule_tracks: tuple[str, ...] = param(
+        ("",), "tracks cycled over trials ([''] = parameter 'track')"
+    )
+    schedule_speeds: tuple[float, ...] = param(
+        (0.0,), "[m/s] speeds cycled ([0.0] = parameter 'speed')", ge=0.0
+    )
+    schedule_order: str = param(
+        "cycle", "cycle | random (seeded by 'seed')", choices=("cycle", "random")
+    )
 
     def __post_init__(self) -> None:
-        _check(self.mode in ("lockstep", "realtime"), "mode", "'lockstep' or 'realtime'", self.mode)
-        _check(isinstance(self.publish_clock, bool), "publish_clock", "true or false",
-               self.publish_clock)  # fmt: skip
-        for name in ("resend_period", "command_timeout", "road_spacing"):
-            v = getattr(self, name)
-            _check(_number(v) and v > 0, name, "a finite number > 0", v)
-        m = self.max_trials
-        _check(isinstance(m, int) and not isinstance(m, bool) and m >= 0, "max_trials",
-               "an integer >= 0", m)  # fmt: skip
-        _check(all(isinstance(t, str) for t in self.schedule_tracks), "schedule_tracks",
-               "a list of track names ('' = parameter 'track')", self.schedule_tracks)  # fmt: skip
-        _check(all(_number(v) and v >= 0 for v in self.schedule_speeds), "schedule_speeds",
-               "a list of speeds >= 0 (0 = parameter 'speed')", self.schedule_speeds)  # fmt: skip
-        _check(self.schedule_order in ("cycle", "random"), "schedule_order",
-               "'cycle' or 'random'", self.schedule_order)  # fmt: skip
+        validate(self, "parameter {name!r} must be {rule}, got {value!r}")
 
     def schedule(self, track: str, speed: float, seed: int) -> TrialSchedule:
         tracks = [t for t in self.schedule_tracks if t] or [track]
@@ -96,29 +88,16 @@ class NodeOptions:
             raise ValueError(f"parameter {name!r}: {exc}") from None
 
 
-def _number(v) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _check(ok: bool, name: str, expected: str, value) -> None:
-    if not ok:
-        raise ValueError(f"parameter {name!r} must be {expected}, got {value!r}")
-
-
-# name: (default, description), as the ibrl CLI and the docs list them
-NODE_PARAMETERS = {
-    f.name: (list(f.default) if isinstance(f.default, tuple) else f.default, f.metadata["doc"])
-    for f in fields(NodeOptions)
-}
-
-
 class HighwaySimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("highway_sim_node", **kwargs)
-        params = self._declare_parameters()
+        # dynamically typed: NodeOptions and SimConfig check the types (so `speed:=30` works
+        # and `speed:=abc` names the parameter)
+        declare_dataclass(self, NodeOptions, dynamic_typing=True)
+        declare_dataclass(self, SimConfig, dynamic_typing=True)
         refuse_unknown_parameters(self, "docs/simulator.md")
-        self.options = NodeOptions(**{n: params[n] for n in NODE_PARAMETERS})
-        config = sim_config_from_params(params)
+        self.options = NodeOptions(**read_dataclass(self, NodeOptions))
+        config = sim_config_from_params(read_dataclass(self, SimConfig))
         if config.scenario:  # its track / speed / trial length (the core applies it too)
             from highway_sim.traffic.scenario import apply_scenario, load_scenario
 
@@ -173,18 +152,6 @@ class HighwaySimNode(Node):
             f"{self.mode} on '{self.sim.config.track}', {self.sim.config.dynamics} dynamics, "
             f"{self.sim.config.speed:.1f} m/s, dt {self.sim.config.dt:.3f} s"
         )
-
-    # ---- parameters ------------------------------------------------------------------
-    def _declare_parameters(self) -> dict:
-        """Declare every parameter; return their values. Types are checked by NodeOptions
-        and SimConfig (so `speed:=30` works and `speed:=abc` names the parameter)."""
-        specs = {**NODE_PARAMETERS, **ros_convert.core_parameter_defaults()}
-        values = declare_parameters(self, specs, dynamic_typing=True)
-        for name in ("schedule_tracks", "schedule_speeds"):
-            values[name] = (
-                tuple(values[name]) if isinstance(values[name], list) else (values[name],)
-            )
-        return values
 
     @property
     def idle(self) -> bool:

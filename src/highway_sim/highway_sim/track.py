@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from highway_sim.validation import FieldError, check
+
 SEGMENT_TYPES = ("straight", "arc", "clothoid")
 DEFAULT_LANE_WIDTH = 3.7  # [m] a US interstate lane
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(5)
@@ -65,12 +67,10 @@ def _number(spec: Mapping, field: str, index: int, kind: str, *, positive: bool 
     if field not in spec:
         raise ValueError(f"{where}: missing field '{field}'")
     value = spec[field]
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ValueError(f"{where}: field '{field}' must be a finite number, got {value!r}")
-    value = float(value)
-    if positive and value <= 0.0:
-        raise ValueError(f"{where}: field '{field}' must be > 0, got {value!r}")
-    return value
+    try:
+        return check(value, gt=0.0 if positive else None)
+    except FieldError as exc:
+        raise ValueError(f"{where}: field '{field}' must be {exc.failed}, got {value!r}") from None
 
 
 def segments_from_specs(specs: Sequence[Mapping], start_curvature: float = 0.0) -> list[Segment]:
@@ -352,6 +352,13 @@ class Track:
         )
 
 
+def _top_field(value, key: str, kind: type = float, **rules):
+    try:
+        return check(value, kind, **rules)
+    except FieldError as exc:
+        raise ValueError(f"track file: field '{key}' must be {exc.failed}, got {value!r}") from None
+
+
 def track_from_mapping(data: Mapping, default_name: str = "custom") -> Track:
     """Build a Track from a parsed YAML mapping (see load_track_yaml for the format)."""
     if not isinstance(data, Mapping):
@@ -363,21 +370,12 @@ def track_from_mapping(data: Mapping, default_name: str = "custom") -> Track:
     if "segments" not in data:
         raise ValueError("track file: missing field 'segments'")
     name = str(data.get("name", default_name))
-    closed = data.get("closed", True)
-    if not isinstance(closed, bool):
-        raise ValueError(f"track file: field 'closed' must be true or false, got {closed!r}")
-    lane_width = data.get("lane_width", DEFAULT_LANE_WIDTH)
-    if isinstance(lane_width, bool) or not isinstance(lane_width, int | float):
-        raise ValueError(f"track file: field 'lane_width' must be a number, got {lane_width!r}")
+    closed = _top_field(data.get("closed", True), "closed", bool)
+    lane_width = _top_field(data.get("lane_width", DEFAULT_LANE_WIDTH), "lane_width", finite=False)
     start = data.get("start", {}) or {}
     if not isinstance(start, Mapping) or set(start) - {"x", "y", "heading_deg"}:
         raise ValueError("track file: field 'start' must be a mapping of x, y, heading_deg")
-    pose = []
-    for key in ("x", "y", "heading_deg"):
-        v = start.get(key, 0.0)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"track file: field 'start.{key}' must be a finite number")
-        pose.append(float(v))
+    pose = [_top_field(start.get(key, 0.0), f"start.{key}") for key in ("x", "y", "heading_deg")]
     pose[2] = math.radians(pose[2])
     return Track(
         name,

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from highway_sim.validation import param, refuse_unknown, validate
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.config import ConfigError
@@ -52,68 +53,57 @@ MIN_SPEED_FOR_LATERAL_ACCELERATION = 5.0
 class ControllerConfig:
     """Controller parameters (config/ibrl_controller.yaml); units in brackets."""
 
-    mode: str = "learn"  # learn | evaluate (greedy policy, no learning)
-    features: tuple[str, ...] = DEFAULT_FEATURES  # state vector s_t, see features.py
-    steering_reference: str = "feedforward"  # none | feedforward
-    feedforward_preview: int = -1  # curvature for the feed-forward: -1 under the car, i: preview i
-    steering_range: float = 0.05  # [rad] half-range of the learned steering action
-    steering_action: str = "angle"  # angle | lateral_acceleration (unit of the learned action)
-    lateral_acceleration_range: float = 2.0  # [m/s^2] half-range of a lateral-acceleration action
-    max_steering: float = 0.15  # [rad] limit of the published steering command
-    throttle: str = "speed_controller"  # speed_controller | learned
-    steering: str = "learned"  # learned | handcoded (the lane keeper; needs throttle learned)
-    acceleration_range: float = 2.0  # [m/s^2] half-range of a learned acceleration
-    speed_gain: float = 0.5  # [1/s] P gain of the speed controller
-    min_acceleration: float = -8.0  # [m/s^2] limit of the published acceleration
-    max_acceleration: float = 3.0  # [m/s^2] limit of the published acceleration
-    wheelbase: float = 2.8  # [m] W, for the feed-forward asin(W kappa)
-    seed: int = 0  # seeds the learner's random numbers (exploration, table choice)
+    mode: str = param(
+        "learn", "learn | evaluate (greedy policy, no learning)", choices=("learn", "evaluate")
+    )
+    features: tuple[str, ...] = param(DEFAULT_FEATURES, "state vector s_t, see features.py")
+    steering_reference: str = param(
+        "feedforward", "none | feedforward", choices=("none", "feedforward")
+    )
+    feedforward_preview: int = param(
+        -1, "curvature for the feed-forward: -1 under the car, i: preview i", ge=-1
+    )
+    steering_range: float = param(0.05, "[rad] half-range of the learned steering action", gt=0.0)
+    steering_action: str = param(
+        "angle",
+        "angle | lateral_acceleration (unit of the learned action)",
+        choices=("angle", "lateral_acceleration"),
+    )
+    lateral_acceleration_range: float = param(
+        2.0, "[m/s^2] half-range of a lateral-acceleration action", gt=0.0
+    )
+    max_steering: float = param(0.15, "[rad] limit of the published steering command", gt=0.0)
+    throttle: str = param(
+        "speed_controller", "speed_controller | learned", choices=("speed_controller", "learned")
+    )
+    steering: str = param(
+        "learned",
+        "learned | handcoded (the lane keeper; needs throttle learned)",
+        choices=("learned", "handcoded"),
+    )
+    acceleration_range: float = param(2.0, "[m/s^2] half-range of a learned acceleration", gt=0.0)
+    speed_gain: float = param(0.5, "[1/s] P gain of the speed controller", ge=0.0)
+    min_acceleration: float = param(-8.0, "[m/s^2] limit of the published acceleration", le=0.0)
+    max_acceleration: float = param(3.0, "[m/s^2] limit of the published acceleration", ge=0.0)
+    wheelbase: float = param(2.8, "[m] W, for the feed-forward asin(W kappa)", gt=0.0)
+    seed: int = param(0, "seeds the learner's random numbers (exploration, table choice)", ge=0)
     # a narrower kernel than the learner's own default (0.15): resolution near the centre
     learner: LearnerConfig = field(default_factory=lambda: LearnerConfig(bandwidth=0.1))
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)  # off by default
 
     def __post_init__(self) -> None:
-        self.features = tuple(self.features)
         if isinstance(self.learner, dict):
             self.learner = LearnerConfig.from_dict(self.learner)
         if isinstance(self.supervisor, dict):
             self.supervisor = SupervisorConfig.from_dict(self.supervisor)
-        choices = {
-            "mode": ("learn", "evaluate"),
-            "steering_reference": ("none", "feedforward"),
-            "steering_action": ("angle", "lateral_acceleration"),
-            "throttle": ("speed_controller", "learned"),
-            "steering": ("learned", "handcoded"),
-        }
-        for name, valid in choices.items():
-            if getattr(self, name) not in valid:
-                raise ValueError(f"{name}={getattr(self, name)!r}: must be one of {valid}")
-        positive = ("steering_range", "lateral_acceleration_range", "max_steering",
-                    "acceleration_range", "wheelbase")  # fmt: skip
-        for name in positive:
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name}={v!r}: must be a finite number > 0")
-        for name, low in (("feedforward_preview", -1), ("seed", 0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ValueError(f"{name}={v!r}: must be an integer >= {low}")
-        g = self.speed_gain
-        if isinstance(g, bool) or not isinstance(g, int | float) or not math.isfinite(g) or g < 0:
-            raise ValueError(f"speed_gain={g!r}: must be a finite number >= 0")
+        validate(self)
         if self.steering == "handcoded" and self.throttle != "learned":
             raise ValueError("steering='handcoded' needs throttle='learned' (nothing to learn)")
-        if not self.min_acceleration <= 0.0 <= self.max_acceleration:
-            raise ValueError("need min_acceleration <= 0 <= max_acceleration")
         FeatureMap(self.features)  # validates the names
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ControllerConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown controller parameter(s): {', '.join(unknown)}")
-        return cls(**data)
+        return cls(**refuse_unknown(cls, data, "controller parameter"))
 
 
 class ControllerCore:
@@ -293,23 +283,35 @@ class ControllerCore:
 
 
 NODE_NAME = "ibrl_controller_node"
-# The node's own parameters (not the controller's): name -> (default, description).
-NODE_PARAMETERS = {
-    "checkpoint_path": ("", "file the learner is saved to ('' = no checkpoints)"),
-    "checkpoint_period": (50, "[trials] save the learner every N trials (0 = only at exit)"),
-    "load_checkpoint": ("", "start from this checkpoint file ('' = a fresh learner)"),
-    "state_timeout": (1.0, "[s] no complete step (state, lane, reward) this long: safe command"),
-    "stats_period": (10, "[steps] publish /ibrl/stats every this many steps"),
-    "publish_transitions": (True, "publish /ibrl/transition for the planner"),
-    "rerun_q_path": ("", "save Rerun views of the learned Q to this .rrd ('' = off)"),
-    "rerun_q_period": (10, "[trials] update the Q views every N trials"),
-    "wait_for_nodes": (
-        [""],
+
+
+@dataclass(frozen=True)
+class ControllerNodeOptions:
+    """The node's own parameters (not the controller's); validated at the node's start."""
+
+    checkpoint_path: str = param("", "file the learner is saved to ('' = no checkpoints)")
+    checkpoint_period: int = param(
+        50, "[trials] save the learner every N trials (0 = only at exit)", ge=0
+    )
+    load_checkpoint: str = param("", "start from this checkpoint file ('' = a fresh learner)")
+    state_timeout: float = param(
+        1.0, "[s] no complete step (state, lane, reward) this long: safe command", gt=0.0
+    )
+    stats_period: int = param(10, "[steps] publish /ibrl/stats every this many steps", ge=1)
+    publish_transitions: bool = param(True, "publish /ibrl/transition for the planner")
+    rerun_q_path: str = param("", "save Rerun views of the learned Q to this .rrd ('' = off)")
+    rerun_q_period: int = param(10, "[trials] update the Q views every N trials", ge=1)
+    wait_for_nodes: tuple[str, ...] = param(
+        ("",),
         "answer no state (no safe command either) until these nodes subscribe to "
         "/vehicle/command (e.g. ['recorder'], so a bag misses no command; [''] = none)",
-    ),
-}
-NODE_ONLY_KEYS = tuple(NODE_PARAMETERS)
+    )
+
+    def __post_init__(self) -> None:
+        validate(self, "parameter {name!r} must be {rule}, got {value!r}")
+
+
+NODE_ONLY_KEYS = tuple(f.name for f in fields(ControllerNodeOptions))
 
 
 def controller_config_from_params(params: dict[str, Any]) -> ControllerConfig:

@@ -21,6 +21,7 @@ of its command is kept in a ring buffer (`latencies`, seconds) for bench/bench_s
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -34,13 +35,12 @@ from highway_sim import msg_checks, ros_convert
 from highway_sim.ros import (
     STATE_QOS,
     declare_dataclass,
-    declare_parameters,
     node_main,
     read_dataclass,
     refuse_unknown_parameters,
 )
 from highway_sim.step_sync import StepSynchronizer
-from ibrl_controller.controller import NODE_PARAMETERS, ControllerConfig, ControllerCore
+from ibrl_controller.controller import ControllerConfig, ControllerCore, ControllerNodeOptions
 from ibrl_controller.features import TRACKING_FEATURES
 from ibrl_controller.learner import CheckpointError, IBRLLearner, LearnerConfig
 from ibrl_controller.supervisor import SupervisorConfig
@@ -57,22 +57,12 @@ from ibrl_msgs.msg import (
 
 LATENCY_WINDOW = 10_000  # [steps] latencies kept (ring buffer)
 TIME_TO_EDGE_CAP = 1000.0  # [s] a car moving away from both edges: inf, sent as this
-# Declared by rclpy itself (or by a launch system), so never "unknown" here.
-def check_node_params(p: dict) -> None:
-    """ValueError naming the first bad node parameter."""
-    for name, low in (("checkpoint_period", 0), ("stats_period", 1)):
-        v = p[name]
-        if isinstance(v, bool) or not isinstance(v, int) or v < low:
-            raise ValueError(f"parameter {name!r} must be an integer >= {low}, got {v!r}")
-    t = p["state_timeout"]
-    if isinstance(t, bool) or not isinstance(t, int | float) or not (math.isfinite(t) and t > 0):
-        raise ValueError(f"parameter 'state_timeout' must be a finite number > 0 [s], got {t!r}")
 
 
 class IBRLControllerNode(Node):
     def __init__(self, learner: IBRLLearner | None = None, **kwargs):
         super().__init__("ibrl_controller_node", **kwargs)
-        declare_parameters(self, NODE_PARAMETERS)
+        declare_dataclass(self, ControllerNodeOptions)
         nested = ("learner", "supervisor")
         declare_dataclass(self, ControllerConfig, exclude=nested)
         # the learner settings of the controller's defaults (they differ from LearnerConfig's)
@@ -89,8 +79,8 @@ class IBRLControllerNode(Node):
         self.config = ControllerConfig.from_dict(
             {**config, "learner": learner_config, "supervisor": supervisor}
         )
-        self.node_params = {name: self.param(name) for name in NODE_PARAMETERS}
-        check_node_params(self.node_params)  # read once: no parameter lookups per step
+        options = ControllerNodeOptions(**read_dataclass(self, ControllerNodeOptions))
+        self.node_params = dataclasses.asdict(options)  # read once: no lookups per step
         self._waiting_for = [n for n in self.node_params["wait_for_nodes"] if n]
         path = self.node_params["load_checkpoint"]
         if learner is None and path:
@@ -143,9 +133,6 @@ class IBRLControllerNode(Node):
             f"mode {self.config.mode}, features {list(self.config.features)}, "
             f"steering_reference {self.config.steering_reference}, throttle {self.config.throttle}"
         )
-
-    def param(self, name: str):
-        return self.get_parameter(name).value
 
     # ---- input -----------------------------------------------------------------------
     def _on_state(self, msg: VehicleState, info: dict | None = None) -> None:

@@ -27,6 +27,7 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 from rclpy.node import Node
@@ -35,25 +36,40 @@ from highway_sim import msg_checks
 from highway_sim.ros import (
     STATE_QOS,
     declare_dataclass,
-    declare_parameters,
     node_main,
     read_dataclass,
     refuse_unknown_parameters,
 )
+from highway_sim.validation import param, validate
 from ibrl_controller.controller import LANE_FEATURES
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner
 from ibrl_controller.planning import Planner, PlannerConfig, default_action_names, make_model
 from ibrl_msgs.msg import PlannerStats, Transition
 
-NODE_PARAMETERS = {
-    "features": (list(LANE_FEATURES), "state feature names, in the controller's order"),
-    "stats_period": (10, "[transitions] publish /ibrl/planner/stats every N transitions"),
-    "load_checkpoint": ("", "standalone only: plan on the learner in this checkpoint"),
-    "until_next_state": (False, "budget_mode time: plan until deadline_margin before the next "
-                                "state is due (the measured transition period), not budget_time"),
-    "deadline_margin": (0.005, "[s] until_next_state: stop this long before the next state"),
-}
+
+@dataclass(frozen=True)
+class PlannerNodeOptions:
+    """The node's own parameters (the planner's are PlannerConfig); validated at start."""
+
+    features: tuple[str, ...] = param(
+        LANE_FEATURES, "state feature names, in the controller's order"
+    )
+    stats_period: int = param(
+        10, "[transitions] publish /ibrl/planner/stats every N transitions (0: as 1)", ge=0
+    )
+    load_checkpoint: str = param("", "standalone only: plan on the learner in this checkpoint")
+    until_next_state: bool = param(
+        False,
+        "budget_mode time: plan until deadline_margin before the next state is due "
+        "(the measured transition period), not budget_time",
+    )
+    deadline_margin: float = param(
+        0.005, "[s] until_next_state: stop this long before the next state"
+    )
+
+    def __post_init__(self) -> None:
+        validate(self, "parameter {name!r} must be {rule}, got {value!r}")
 
 
 class PlannerNode(Node):
@@ -65,9 +81,10 @@ class PlannerNode(Node):
         **kwargs,
     ):
         super().__init__("planner_node", **kwargs)
-        declare_parameters(self, NODE_PARAMETERS)
+        declare_dataclass(self, PlannerNodeOptions)
         declare_dataclass(self, PlannerConfig)
         refuse_unknown_parameters(self, also=composed_parameters)
+        PlannerNodeOptions(**read_dataclass(self, PlannerNodeOptions))  # refuses a bad one
         self.config = PlannerConfig.from_dict(read_dataclass(self, PlannerConfig))
         if learner is None:
             path = self.get_parameter("load_checkpoint").value

@@ -17,9 +17,10 @@ learner learns from them off-policy (learning from demonstration, Smart & Kaelbl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
+from highway_sim.validation import param, refuse_unknown, validate
 from ibrl_controller.features import lane_lateral_rate
 
 FALLBACKS = ("handcoded", "stanley")
@@ -29,43 +30,36 @@ FALLBACKS = ("handcoded", "stanley")
 class SupervisorConfig:
     """Supervisor parameters (`supervisor.<name>` in config/ibrl_controller.yaml)."""
 
-    enabled: bool = False  # a safety driver for learning: off unless asked for
-    fallback: str = "handcoded"  # handcoded | stanley: who drives when the supervisor intervenes
-    horizon: float = 1.0  # [s] intervene when the edge is predicted within this time
-    release_horizon: float = 2.0  # [s] hand back once no departure is predicted within this
-    edge_margin: float = 0.5  # [m] the "edge" is this far inside road_half_width
-    intervention_penalty: float = -1.0  # added to the learner's reward at a take-over (<= 0)
-    demonstration_trials: int = 0  # the fallback drives the first N trials whole (enabled or not)
-    evaluate: bool = False  # also supervise the greedy policy (mode evaluate); else only learning
+    enabled: bool = param(False, "a safety driver for learning: off unless asked for")
+    fallback: str = param(
+        "handcoded",
+        "handcoded | stanley: who drives when the supervisor intervenes",
+        choices=FALLBACKS,
+    )
+    horizon: float = param(1.0, "[s] intervene when the edge is predicted within this time", gt=0.0)
+    release_horizon: float = param(
+        2.0, "[s] hand back once no departure is predicted within this (>= horizon)", gt=0.0
+    )
+    edge_margin: float = param(0.5, '[m] the "edge" is this far inside road_half_width', ge=0.0)
+    intervention_penalty: float = param(
+        -1.0, "added to the learner's reward at a take-over (<= 0)", le=0.0
+    )
+    demonstration_trials: int = param(
+        0, "the fallback drives the first N trials whole (enabled or not)", ge=0
+    )
+    evaluate: bool = param(
+        False, "also supervise the greedy policy (mode evaluate); else only learning"
+    )
 
     def __post_init__(self) -> None:
-        for name in ("enabled", "evaluate"):
-            v = getattr(self, name)
-            if not isinstance(v, bool):
-                raise ValueError(f"supervisor.{name}={v!r}: must be true or false")
-        if self.fallback not in FALLBACKS:
-            raise ValueError(f"supervisor.fallback={self.fallback!r}: must be one of {FALLBACKS}")
-        for name in ("horizon", "release_horizon", "edge_margin", "intervention_penalty"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"supervisor.{name}={v!r}: must be a finite number")
-        if self.horizon <= 0.0 or self.release_horizon < self.horizon:
+        validate(self, "supervisor.{name}={value!r}: must be {rule}")
+        if self.release_horizon < self.horizon:
             raise ValueError("supervisor: need 0 < horizon <= release_horizon")
-        if self.edge_margin < 0.0:
-            raise ValueError("supervisor.edge_margin must be >= 0")
-        n = self.demonstration_trials
-        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
-            raise ValueError(f"supervisor.demonstration_trials={n!r}: must be an integer >= 0")
-        if self.intervention_penalty > 0.0:
-            raise ValueError("supervisor.intervention_penalty must be <= 0 (a penalty)")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SupervisorConfig:
         """From `supervisor.<name>` values without the prefix; an unknown name is refused."""
-        unknown = sorted(set(data) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(f"unknown supervisor parameter(s): {', '.join(unknown)}")
-        return cls(**data)
+        return cls(**refuse_unknown(cls, data, "supervisor parameter"))
 
 
 @dataclass(frozen=True)

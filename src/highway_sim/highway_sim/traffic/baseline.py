@@ -25,6 +25,7 @@ import yaml
 
 from highway_sim.handcoded import HandcodedController
 from highway_sim.traffic.idm import IDMParams, idm_acceleration
+from highway_sim.validation import param, validate
 
 TUNED = ("k_gap", "k_relative_speed")
 
@@ -33,16 +34,11 @@ TUNED = ("k_gap", "k_relative_speed")
 class TrackingPDGains:
     """Defaults: tuned by the command in the module docstring (config/tracking_pd.yaml)."""
 
-    k_gap: float = 0.2834  # [1/s^2] acceleration per metre of gap error
-    k_relative_speed: float = 1.352  # [1/s] acceleration per m/s of relative speed
+    k_gap: float = param(0.2834, "[1/s^2] acceleration per metre of gap error", ge=0.0)
+    k_relative_speed: float = param(1.352, "[1/s] acceleration per m/s of relative speed", ge=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) \
-                    or v < 0:  # fmt: skip
-                raise ValueError(f"TrackingPDGains.{f.name} must be a finite number >= 0, "
-                                 f"got {v!r}")  # fmt: skip
+        validate(self, "TrackingPDGains.{name} must be {rule}, got {value!r}")
 
     def as_dict(self) -> dict[str, float]:
         return {f.name: float(getattr(self, f.name)) for f in fields(self)}

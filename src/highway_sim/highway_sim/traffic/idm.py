@@ -14,31 +14,28 @@ Defaults are the paper's published highway parameters (its Table 1).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
+
+from highway_sim.validation import param, validate
 
 
 @dataclass(frozen=True)
 class IDMParams:
     """Treiber et al. (2000), Table 1."""
 
-    desired_speed: float = 120.0 / 3.6  # v0 [m/s] (120 km/h)
-    time_gap: float = 1.6  # T [s] safe time headway
-    max_acceleration: float = 0.73  # a [m/s^2]
-    comfortable_deceleration: float = 1.67  # b [m/s^2]
-    exponent: float = 4.0  # delta [1]
-    min_gap: float = 2.0  # s0 [m] jam distance
+    desired_speed: float = param(120.0 / 3.6, "[m/s] v0 (120 km/h)", gt=0.0)
+    time_gap: float = param(1.6, "[s] T, safe time headway", ge=0.0)
+    max_acceleration: float = param(0.73, "[m/s^2] a", gt=0.0)
+    comfortable_deceleration: float = param(1.67, "[m/s^2] b", gt=0.0)
+    exponent: float = param(4.0, "delta [1]", gt=0.0)
+    min_gap: float = param(2.0, "[m] s0, jam distance", ge=0.0)
     # not in the model: a physical braking limit, so a follower cannot stop in zero distance
-    max_deceleration: float = 9.0  # [m/s^2] |dv/dt| when braking is clipped to this
+    max_deceleration: float = param(9.0, "[m/s^2] |dv/dt| when braking is clipped to this", gt=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"idm.{f.name} must be a finite number, got {v!r}")
-            if v < 0.0 or (v == 0.0 and f.name != "min_gap" and f.name != "time_gap"):
-                raise ValueError(f"idm.{f.name} must be > 0, got {v!r}")
+        validate(self, "idm.{name} must be {failed}, got {value!r}")
 
     def replace(self, **changes) -> IDMParams:
         from dataclasses import replace

@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from highway_sim.config import check_fields
+from highway_sim.validation import FieldError, check
 
 PROFILE_KINDS = ("steady", "sinusoidal", "braking")
 _FIELDS = {
@@ -78,13 +79,10 @@ def _num(data: Mapping, key: str, where: str, default=None, *, positive=False, n
             raise ValueError(f"{where}: missing field '{key}'")
         return default
     v = data[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ValueError(f"{where}.{key} must be a finite number, got {v!r}")
-    if positive and v <= 0:
-        raise ValueError(f"{where}.{key} must be > 0, got {v!r}")
-    if nonneg and v < 0:
-        raise ValueError(f"{where}.{key} must be >= 0, got {v!r}")
-    return float(v)
+    try:
+        return check(v, gt=0.0 if positive else None, ge=0.0 if nonneg else None)
+    except FieldError as exc:
+        raise ValueError(f"{where}.{key} must be {exc.failed}, got {v!r}") from None
 
 
 def profile_from_mapping(data, where: str = "lead.profile") -> LeadProfile:

@@ -36,6 +36,7 @@ from highway_sim.config import check_fields
 from highway_sim.traffic.idm import IDMParams
 from highway_sim.traffic.lead_profile import LeadProfile, _num, profile_from_mapping
 from highway_sim.traffic.tracking import TrackingConfig
+from highway_sim.validation import FieldError, check
 
 # config/scenarios of the workspace (this file: src/highway_sim/highway_sim/traffic/)
 SCENARIO_DIR = Path(__file__).resolve().parents[4] / "config" / "scenarios"
@@ -78,9 +79,10 @@ class Scenario:
 
 def _int(data: Mapping, key: str, where: str, default: int, low: int) -> int:
     v = data.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, int) or v < low:
-        raise ValueError(f"{where}.{key} must be an integer >= {low}, got {v!r}")
-    return v
+    try:
+        return check(v, int, ge=low)
+    except FieldError as exc:
+        raise ValueError(f"{where}.{key} must be {exc.rule}, got {v!r}") from None
 
 
 def _dataclass_overrides(cls, data, where: str):

@@ -20,35 +20,28 @@ learner steers too). Leaving the road still ends the trial with the off-road pen
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from highway_sim.observation import TrackingObservation
+from highway_sim.validation import param, validate
 
 
 @dataclass(frozen=True)
 class TrackingConfig:
-    time_gap: float = 1.5  # T [s]
-    standstill_distance: float = 2.0  # g0 [m]
-    gap_weight: float = 0.01  # w_g [1/m^2]
-    gap_error_scale: float = 10.0  # c [m]: the gap term is quadratic up to |e| = c, then linear
-    relative_speed_weight: float = 0.1  # w_v [s^2/m^2]
-    acceleration_weight: float = 0.05  # w_a [s^4/m^2]
-    collision_penalty: float = -100.0  # reward of the step that collides
-    max_gap_error: float = 50.0  # [m] e beyond this loses the lead: the trial ends
-    lost_penalty: float = -100.0  # reward of the step that loses the lead
+    time_gap: float = param(1.5, "[s] T", ge=0.0)
+    standstill_distance: float = param(2.0, "[m] g0", ge=0.0)
+    gap_weight: float = param(0.01, "[1/m^2] w_g", ge=0.0)
+    gap_error_scale: float = param(
+        10.0, "[m] c: the gap term is quadratic up to |e| = c, then linear", ge=0.0
+    )
+    relative_speed_weight: float = param(0.1, "[s^2/m^2] w_v", ge=0.0)
+    acceleration_weight: float = param(0.05, "[s^4/m^2] w_a", ge=0.0)
+    collision_penalty: float = param(-100.0, "reward of the step that collides", le=0.0)
+    max_gap_error: float = param(50.0, "[m] e beyond this loses the lead: the trial ends", gt=0.0)
+    lost_penalty: float = param(-100.0, "reward of the step that loses the lead", le=0.0)
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ValueError(f"tracking.{f.name} must be a finite number, got {v!r}")
-            if f.name not in ("collision_penalty", "lost_penalty") and v < 0.0:
-                raise ValueError(f"tracking.{f.name} must be >= 0, got {v!r}")
-        for name in ("collision_penalty", "lost_penalty"):
-            if getattr(self, name) > 0.0:
-                raise ValueError(f"tracking.{name} must be <= 0, got {getattr(self, name)}")
-        if self.max_gap_error <= 0.0:
-            raise ValueError(f"tracking.max_gap_error must be > 0, got {self.max_gap_error}")
+        validate(self, "tracking.{name} must be {failed}, got {value!r}")
 
     def desired_gap(self, speed: float) -> float:
         """g* = g0 + T v."""

@@ -13,28 +13,43 @@ message with a non-finite field is dropped with a warning (no command answers it
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 from highway_sim.handcoded_node import StepAnsweringNode
-from highway_sim.ros import STATE_QOS, declare_parameters, node_main, refuse_unknown_parameters
+from highway_sim.ros import (
+    STATE_QOS,
+    declare_dataclass,
+    node_main,
+    read_dataclass,
+    refuse_unknown_parameters,
+)
 from highway_sim.traffic.baseline import IDMController, TrackingPDController, load_pd_gains
+from highway_sim.validation import param, validate
 from ibrl_msgs.msg import Tracking
 
 CONTROLLERS = ("pd", "idm")
-NODE_PARAMETERS = {
-    "controller": ("pd", "pd (gap error + relative speed, hill-climbed gains) | idm "
-                         "(Treiber's IDM)"),
-    "gains_file": ("", "PD gains YAML (config/tracking_pd.yaml); '' = the tuned defaults"),
-}
+
+
+@dataclass(frozen=True)
+class TrackingNodeOptions:
+    controller: str = param(
+        "pd",
+        "pd (gap error + relative speed, hill-climbed gains) | idm (Treiber's IDM)",
+        choices=CONTROLLERS,
+    )
+    gains_file: str = param("", "PD gains YAML (config/tracking_pd.yaml); '' = the tuned defaults")
+
+    def __post_init__(self) -> None:
+        validate(self, "parameter {name!r} must be {rule}, got {value!r}")
 
 
 class TrackingControllerNode(StepAnsweringNode):
     def __init__(self, **kwargs):
         super().__init__("tracking_controller", require_tracking=True, **kwargs)
-        params = declare_parameters(self, NODE_PARAMETERS)
+        declare_dataclass(self, TrackingNodeOptions)
         refuse_unknown_parameters(self, "controller and gains_file only")
-        kind, path = params["controller"], params["gains_file"]
-        if kind not in CONTROLLERS:
-            raise ValueError(f"parameter 'controller' must be one of {CONTROLLERS}, got {kind!r}")
+        options = TrackingNodeOptions(**read_dataclass(self, TrackingNodeOptions))
+        kind, path = options.controller, options.gains_file
         if kind == "pd":
             self.controller = TrackingPDController(load_pd_gains(path) if path else None)
         else:

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from highway_sim.validation import param, validate
 from ibrl_controller.bag.reader import BagMessage, BagReader
 
 CLOCK_TOPIC = "/clock"
@@ -24,20 +25,17 @@ CLOCK_TOPIC = "/clock"
 
 @dataclass(frozen=True)
 class PlayConfig:
-    rate: float = 1.0  # playback speed factor (2 = twice as fast)
-    start_offset: float = 0.0  # [s] skip this much of the bag's beginning
-    topics: tuple[str, ...] | None = None  # None = every topic
-    loop: bool = False
-    clock: bool = False  # publish /clock from the bag's time
-    clock_hz: float = 100.0  # /clock publishing rate
+    rate: float = param(
+        1.0, "playback speed factor (2 = twice as fast; inf: no waiting)", gt=0.0, finite=False
+    )
+    start_offset: float = param(0.0, "[s] skip this much of the bag's beginning", ge=0.0)
+    topics: tuple[str, ...] | None = param(None, "None = every topic")
+    loop: bool = param(False, "start again at the end")
+    clock: bool = param(False, "publish /clock from the bag's time")
+    clock_hz: float = param(100.0, "/clock publishing rate", gt=0.0)
 
     def __post_init__(self) -> None:
-        if not self.rate > 0:
-            raise ValueError(f"rate must be > 0, got {self.rate}")
-        if not self.start_offset >= 0:
-            raise ValueError(f"start_offset must be >= 0 s, got {self.start_offset}")
-        if not self.clock_hz > 0:
-            raise ValueError(f"clock_hz must be > 0, got {self.clock_hz}")
+        validate(self, "{name} must be {failed}, got {value!r}")
 
 
 @dataclass

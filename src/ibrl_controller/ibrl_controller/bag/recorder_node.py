@@ -20,19 +20,65 @@ import importlib
 import sys
 import threading
 import time
+from dataclasses import dataclass
 
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 
-from highway_sim.ros import adapted_qos, node_main, refuse_unknown_parameters
+from highway_sim.ros import (
+    adapted_qos,
+    declare_dataclass,
+    node_main,
+    read_dataclass,
+    refuse_unknown_parameters,
+)
+from highway_sim.validation import param, validate
 from ibrl_controller.bag.definitions import split_type
 from ibrl_controller.bag.qos import adapted_policies, qos_dict
 from ibrl_controller.bag.selection import TopicFilter, bag_folder
 from ibrl_controller.bag.writer import BagWriter, TopicInfo, WriterConfig
 
-DEFAULT_EXCLUDE = ["/rosout", "/parameter_events", ".*/_action/.*", ".*/_service_event"]
+DEFAULT_EXCLUDE = ("/rosout", "/parameter_events", ".*/_action/.*", ".*/_service_event")
 _TAKE_BATCH = 256  # extra messages taken per callback (the executor's per-callback cost is high)
+
+
+@dataclass(frozen=True)
+class RecorderOptions:
+    """The recorder's parameters (config/recorder.yaml); validated at the node's start."""
+
+    topics: tuple[str, ...] = param(
+        (), "exact topic names to record; with regex empty too ([''] counts as empty): every topic"
+    )
+    regex: tuple[str, ...] = param(
+        (), "Python regular expressions a recorded topic's whole name matches"
+    )
+    exclude: tuple[str, ...] = param(
+        DEFAULT_EXCLUDE, "never recorded (regular expressions, whole name)"
+    )
+    output_dir: str = param("bags", "bags go to <output_dir>/<name_prefix>_YYYYmmdd_HHMMSS/")
+    name_prefix: str = param("ibrl", "the start of the timestamped bag name")
+    bag_name: str = param("", "replaces the timestamped name (a path with '/' is used as it is)")
+    max_bag_size_mb: float = param(0.0, "[MB] start a new .mcap after this size (0: never)", ge=0.0)
+    max_bag_duration_s: float = param(
+        0.0, "[s] start a new .mcap after this recorded time span (0: never)", ge=0.0
+    )
+    compression: str = param(
+        "zstd", "chunk compression: zstd | lz4 | none", choices=("zstd", "lz4", "none")
+    )
+    chunk_size_kb: int = param(
+        1024, "[KiB] a chunk is written at this size (uncompressed) ...", ge=1
+    )
+    flush_period_s: float = param(
+        1.0,
+        "[s] ... or this long after the last write: at most this much is lost to a SIGKILL",
+        ge=0.0,
+    )
+    discovery_period_s: float = param(
+        0.25, "[s] how often the graph is polled for new topics", gt=0.0
+    )
+    qos_depth: int = param(1000, "subscription queue depth per topic", ge=1)
+
+    def __post_init__(self) -> None:
+        validate(self, "{name} must be {failed}, got {value!r}")
 
 
 def message_class(type_name: str):
@@ -83,22 +129,21 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__("recorder", **kwargs)
-        p = self._declare_parameters()
+        declare_dataclass(self, RecorderOptions)
         refuse_unknown_parameters(self, "config/recorder.yaml")
-        self.filter = TopicFilter.build(p["topics"], p["regex"], p["exclude"])
-        self.qos_depth = int(p["qos_depth"])
-        if self.qos_depth < 1:
-            raise ValueError(f"qos_depth must be >= 1, got {self.qos_depth}")
+        p = RecorderOptions(**read_dataclass(self, RecorderOptions))
+        self.filter = TopicFilter.build(p.topics, p.regex, p.exclude)
+        self.qos_depth = p.qos_depth
         config = WriterConfig(
-            chunk_size=int(p["chunk_size_kb"]) * 1024,
-            compression=str(p["compression"]),
-            flush_period_s=float(p["flush_period_s"]),
-            max_file_size=int(float(p["max_bag_size_mb"]) * 1e6),
-            max_file_duration_s=float(p["max_bag_duration_s"]),
+            chunk_size=p.chunk_size_kb * 1024,
+            compression=p.compression,
+            flush_period_s=p.flush_period_s,
+            max_file_size=int(p.max_bag_size_mb * 1e6),
+            max_file_duration_s=p.max_bag_duration_s,
         )
-        folder = p["bag_name"] or str(bag_folder(p["output_dir"], p["name_prefix"]))
-        if p["bag_name"] and "/" not in p["bag_name"]:
-            folder = f"{p['output_dir']}/{p['bag_name']}"
+        folder = p.bag_name or str(bag_folder(p.output_dir, p.name_prefix))
+        if p.bag_name and "/" not in p.bag_name:
+            folder = f"{p.output_dir}/{p.bag_name}"
         self.writer = BagWriter(folder, config, custom_data={"recorded_by": "ibrl recorder_node"})
         self._lock = threading.Lock()
         self._sinks: dict[str, _Sink] = {}
@@ -106,45 +151,12 @@ class RecorderNode(Node):
         self._sim_time = self.get_parameter("use_sim_time").value
         self._clock = self.get_clock()
         self.received = 0
-        period = float(p["discovery_period_s"])
-        if period <= 0:
-            raise ValueError(f"discovery_period_s must be > 0, got {period}")
-        self._discovery = self.create_timer(period, self.discover)
+        self._discovery = self.create_timer(p.discovery_period_s, self.discover)
         self._flusher = self.create_timer(
             max(0.05, config.flush_period_s / 2 or 0.5), self.writer.flush_if_due
         )
         self.get_logger().info(f"recording into {self.writer.path}")
         self.discover()
-
-    def _declare_parameters(self) -> dict:
-        s_array = Parameter.Type.STRING_ARRAY
-        spec = {
-            "topics": ([], s_array),
-            "regex": ([], s_array),
-            "exclude": (DEFAULT_EXCLUDE, s_array),
-            "output_dir": ("bags", None),
-            "name_prefix": ("ibrl", None),
-            "bag_name": ("", None),
-            "max_bag_size_mb": (0.0, None),
-            "max_bag_duration_s": (0.0, None),
-            "compression": ("zstd", None),
-            "chunk_size_kb": (1024, None),
-            "flush_period_s": (1.0, None),
-            "discovery_period_s": (0.25, None),
-            "qos_depth": (1000, None),
-        }
-        out = {}
-        for name, (default, ptype) in spec.items():
-            if ptype is not None:
-                self.declare_parameter(name, ptype)  # typed: an empty list has no type
-                try:
-                    value = self.get_parameter(name).value
-                except ParameterUninitializedException:
-                    value = None
-                out[name] = [str(v) for v in (default if value is None else value)]
-            else:
-                out[name] = self.declare_parameter(name, default).value
-        return out
 
     # ---- discovery ------------------------------------------------------------------
     def discover(self) -> None:

@@ -28,6 +28,7 @@ from pathlib import Path
 import yaml
 from mcap.writer import CompressionType, Writer
 
+from highway_sim.validation import param, validate
 from ibrl_controller.bag import definitions
 from ibrl_controller.bag.qos import dump_profiles
 
@@ -61,22 +62,20 @@ class TopicInfo:
 class WriterConfig:
     """How a bag is written. 0 disables a limit."""
 
-    chunk_size: int = 1024 * 1024  # [bytes] uncompressed chunk size before it is written
-    compression: str = "zstd"  # "zstd", "lz4" or "none" (per chunk)
-    flush_period_s: float = 1.0  # [s, wall] longest time a received message stays in memory
-    max_file_size: int = 0  # [bytes] start a new .mcap after this size
-    max_file_duration_s: float = 0.0  # [s, log time] start a new .mcap after this span
+    chunk_size: int = param(
+        1024 * 1024, "[bytes] uncompressed chunk size before it is written", ge=1024
+    )
+    compression: str = param("zstd", "zstd | lz4 | none (per chunk)", choices=sorted(_COMPRESSIONS))
+    flush_period_s: float = param(
+        1.0, "[s, wall] longest time a received message stays in memory", ge=0.0, finite=False
+    )
+    max_file_size: int = param(0, "[bytes] start a new .mcap after this size", ge=0)
+    max_file_duration_s: float = param(
+        0.0, "[s, log time] start a new .mcap after this span", ge=0.0, finite=False
+    )
 
     def __post_init__(self) -> None:
-        if self.compression not in _COMPRESSIONS:
-            raise ValueError(
-                f"compression must be one of {sorted(_COMPRESSIONS)}, got {self.compression!r}"
-            )
-        if self.chunk_size < 1024:
-            raise ValueError(f"chunk_size must be >= 1024 bytes, got {self.chunk_size}")
-        for name in ("flush_period_s", "max_file_size", "max_file_duration_s"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        validate(self, "{name} must be {failed}, got {value!r}")
 
 
 @dataclass

@@ -14,239 +14,211 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from highway_sim.validation import param, refuse_unknown, validate
+
 
 class ConfigError(ValueError):
     """A configuration key is unknown or a value is out of range (the message names it)."""
 
 
 _SCHEDULE_KINDS = ("constant", "exponential", "harmonic")
+_UNITS = ("step", "episode")
 
 
 @dataclass
 class LearnerConfig:
     # --- Q-learning (Figure 1, Eq. 1-2) ---
-    gamma: float = 0.99  # discount factor, per step
-    value_estimator: str = "double"  # single | double | clipped  (remedy for over-estimation)
-    clip_values: bool = True  # keep stored values within the returns reward_min/max allow
-    reward_min: float = float("-inf")  # the task's smallest reward (-inf: unbounded)
-    reward_max: float = float("inf")  # the task's largest reward (inf: unbounded)
+    gamma: float = param(0.99, "discount factor, per step", ge=0.0, lt=1.0)
+    value_estimator: str = param(
+        "double",
+        "single | double | clipped (remedy for over-estimation)",
+        choices=("single", "double", "clipped"),
+    )
+    clip_values: bool = param(True, "keep stored values within the returns reward_min/max allow")
+    reward_min: float = param(
+        -math.inf, "the task's smallest reward (-inf: unbounded)", finite=False
+    )
+    reward_max: float = param(math.inf, "the task's largest reward (inf: unbounded)", finite=False)
 
     # --- alpha(t): learning rate schedule, Eq. 2 ---
-    alpha_schedule: str = "constant"  # constant | exponential | harmonic
-    alpha_initial: float = 0.5
-    alpha_floor: float = 0.05  # alpha(t) never falls below this
-    alpha_decay: float = 1e-4  # exponential: a0*exp(-decay*t); harmonic: a0/(1+decay*t)
-    alpha_unit: str = "step"  # step | episode: what t counts
-    visit_exponent: float = 0.5  # per-instance step size alpha_i = alpha(t)/(1+n_i)^p (0: off)
-    alpha_instance_floor: float = 0.02  # per-instance step size never below this
-    trace_lambda: float = 0.0  # eligibility traces: E also updates earlier neighbour sets,
-    trace_length: int = 32  # weighted (gamma*lambda)^age, up to this many steps (0: TD(0))
+    alpha_schedule: str = param(
+        "constant", "constant | exponential | harmonic", choices=_SCHEDULE_KINDS
+    )
+    alpha_initial: float = param(0.5, "alpha(0), the learning rate's start", gt=0.0, le=1.0)
+    alpha_floor: float = param(
+        0.05, "alpha(t) never falls below this (<= alpha_initial)", ge=0.0, le=1.0
+    )
+    alpha_decay: float = param(
+        1e-4, "exponential: a0*exp(-decay*t); harmonic: a0/(1+decay*t)", ge=0.0
+    )
+    alpha_unit: str = param("step", "step | episode: what t counts", choices=_UNITS)
+    visit_exponent: float = param(
+        0.5, "per-instance step size alpha_i = alpha(t)/(1+n_i)^p (0: off)", ge=0.0
+    )
+    alpha_instance_floor: float = param(
+        0.02, "per-instance step size never below this", ge=0.0, le=1.0
+    )
+    trace_lambda: float = param(
+        0.0,
+        "eligibility traces: E also updates earlier neighbour sets, weighted "
+        "(gamma*lambda)^age (0: TD(0))",
+        ge=0.0,
+        le=1.0,
+    )
+    trace_length: int = param(32, "[steps] earlier neighbour sets a trace reaches back", ge=1)
 
     # --- epsilon(t): exploration schedule, Figure 1 step (1) ---
-    epsilon_schedule: str = "exponential"
-    epsilon_initial: float = 0.2
-    epsilon_floor: float = 0.01
-    epsilon_decay: float = 0.05
-    epsilon_unit: str = "episode"
-    exploration_noise: str = "gaussian"  # uniform (paper: random action) | gaussian (around greedy)
-    exploration_sigma: float = 0.3  # gaussian: std as a fraction of the action half-range
+    epsilon_schedule: str = param(
+        "exponential", "constant | exponential | harmonic", choices=_SCHEDULE_KINDS
+    )
+    epsilon_initial: float = param(0.2, "epsilon(0), the exploration rate's start", ge=0.0, le=1.0)
+    epsilon_floor: float = param(
+        0.01, "epsilon(t) never falls below this (<= epsilon_initial)", ge=0.0, le=1.0
+    )
+    epsilon_decay: float = param(
+        0.05, "exponential: e0*exp(-decay*t); harmonic: e0/(1+decay*t)", ge=0.0
+    )
+    epsilon_unit: str = param("episode", "step | episode: what t counts", choices=_UNITS)
+    exploration_noise: str = param(
+        "gaussian",
+        "uniform (paper: random action) | gaussian (around greedy)",
+        choices=("uniform", "gaussian"),
+    )
+    exploration_sigma: float = param(
+        0.3, "gaussian: std as a fraction of the action half-range", gt=0.0
+    )
 
     # --- kernel regression (Sections 1.2, 1.4) ---
-    bandwidth: float = 0.15  # initial Sigma = I / bandwidth^2 in scaled units (inputs ~ [-1, 1])
-    action_bandwidth: float = 0.0  # the action dimensions' initial bandwidth (0: = bandwidth)
-    tau_k: float = 2.0  # kernel width [kernel units]; neighbours beyond it are ignored
-    k_neighbours: int = 24  # at most k nearest neighbours within tau_k
-    prior_q: float = 0.0  # Q0: value predicted where no instance lies within tau_k
-    prior_weight: float = 0.0  # weight of Q0 as a pseudo-instance in every average (0: off)
+    bandwidth: float = param(
+        0.15, "initial Sigma = I / bandwidth^2 in scaled units (inputs ~ [-1, 1])", gt=0.0
+    )
+    action_bandwidth: float = param(
+        0.0, "the action dimensions' initial bandwidth (0: = bandwidth)", ge=0.0
+    )
+    tau_k: float = param(
+        2.0, "kernel width [kernel units]; neighbours beyond it are ignored", gt=0.0
+    )
+    k_neighbours: int = param(24, "at most k nearest neighbours within tau_k", ge=1)
+    prior_q: float = param(0.0, "Q0: value predicted where no instance lies within tau_k")
+    prior_weight: float = param(
+        0.0, "weight of Q0 as a pseudo-instance in every average (0: off)", ge=0.0
+    )
 
     # --- growth control (Section 1.3) ---
-    tau_d: float = 0.5  # density threshold [kernel units]: store only if nearest > tau_d
-    store_error_threshold: float = 0.0  # store only if |prediction error| > this (0: off)
+    tau_d: float = param(
+        0.5, "density threshold [kernel units]: store only if nearest > tau_d (< tau_k)", ge=0.0
+    )
+    store_error_threshold: float = param(
+        0.0, "store only if |prediction error| > this (0: off)", ge=0.0
+    )
 
     # --- bounded size (Section 1.3) ---
-    max_instances: int = 20000
-    size_bound_policy: str = "average"  # average | fifo | lru
-    score_batch: int = 2  # dirty averaging scores recomputed per step (near the bound)
-    initial_capacity: int = 1024  # preallocated slots; grows by doubling up to max_instances+1
+    max_instances: int = param(20000, "the size bound: most instances stored", ge=2)
+    size_bound_policy: str = param(
+        "average", "average | fifo | lru", choices=("average", "fifo", "lru")
+    )
+    score_batch: int = param(2, "dirty averaging scores recomputed per step (near the bound)", ge=1)
+    initial_capacity: int = param(
+        1024, "preallocated slots; grows by doubling up to max_instances+1", ge=1
+    )
 
     # --- dimension weighting and scaling (Section 1.4) ---
-    sigma_mode: str = "diagonal"  # off | diagonal | full
-    sigma_lr: float = 0.01  # Sigma step = sigma_lr * alpha(t) * E * dQ/dSigma
-    sigma_step: str = "linear"  # linear (on Sigma) | log (on log Sigma_jj, diagonal mode only)
-    sigma_max_step: float = 1e-3  # per-step change bounded to this fraction of ||Sigma||
-    sigma_min_eig: float = 0.01  # eigenvalues of Sigma projected to [min, max] ...
-    sigma_max_eig: float = 1e4  # ... after each commit (keeps Sigma SPD)
-    metric_commit_every: int = 1000  # steps between folding Sigma updates into the tree
-    metric_commit_tol: float = 0.02  # ... only if ||dSigma||/||Sigma|| exceeds this
-    relevance: bool = False  # ignore state variables that are no ancestor of the reward in a
-    relevance_t: float = 5.0  # linear model fitted online (an edge: |t| > relevance_t ...
-    relevance_effect: float = 0.02  # ... and a standardised coefficient > relevance_effect) ...
-    relevance_warmup: int = 500  # ... first estimated after this many transitions ...
-    relevance_every: int = 250  # ... then every this many (relevance.py)
-    scaling: str = "auto"  # auto | ranges | running | none
-    scaling_warmup: int = 500  # running: samples before the scale is frozen
+    sigma_mode: str = param(
+        "diagonal", "off | diagonal | full", choices=("off", "diagonal", "full")
+    )
+    sigma_lr: float = param(0.01, "Sigma step = sigma_lr * alpha(t) * E * dQ/dSigma", ge=0.0)
+    sigma_step: str = param(
+        "linear",
+        "linear (on Sigma) | log (on log Sigma_jj, diagonal mode only)",
+        choices=("linear", "log"),
+    )
+    sigma_max_step: float = param(
+        1e-3, "per-step change bounded to this fraction of ||Sigma||", gt=0.0, le=1.0
+    )
+    sigma_min_eig: float = param(
+        0.01,
+        "eigenvalues of Sigma projected to [min, max] after each commit (keeps Sigma SPD): min",
+        gt=0.0,
+    )
+    sigma_max_eig: float = param(1e4, "... and max (> sigma_min_eig)")
+    metric_commit_every: int = param(
+        1000, "steps between folding Sigma updates into the tree ...", ge=1
+    )
+    metric_commit_tol: float = param(0.02, "... only if ||dSigma||/||Sigma|| exceeds this", ge=0.0)
+    relevance: bool = param(
+        False,
+        "ignore state variables that are no ancestor of the reward in a linear model "
+        "fitted online (relevance.py)",
+    )
+    relevance_t: float = param(5.0, "an edge of that model: |t| > relevance_t ...", gt=0.0)
+    relevance_effect: float = param(
+        0.02, "... and a standardised coefficient > relevance_effect", ge=0.0
+    )
+    relevance_warmup: int = param(500, "[transitions] before the first estimate", ge=1)
+    relevance_every: int = param(250, "[transitions] between later estimates", ge=1)
+    scaling: str = param(
+        "auto", "auto | ranges | running | none", choices=("auto", "ranges", "running", "none")
+    )
+    scaling_warmup: int = param(500, "running: samples before the scale is frozen", ge=1)
 
     # --- argsup by beam search (Section 1.2) ---
-    screen_points: int = 33  # actions screened on a grid (per dimension for 1-D; total for 2-D)
-    n_beams: int = 4  # best screened actions (+ the preferred one) refined by gradient ascent
-    beam_iters: int = 3  # ascent iterations (each one batched line search over all beams)
-    beam_resolution: float = 0.005  # finest step, fraction of the action half-range
-    tie_tolerance: float = 1e-9  # Q values within this are ties ...
-    tie_preference: str = "centre"  # ... broken toward: centre (the zero action) | previous
-    candidate_cap: int = 1024  # most candidate instances for one state's beam search
+    screen_points: int = param(
+        33, "actions screened on a grid (per dimension for 1-D; total for 2-D)", ge=3
+    )
+    n_beams: int = param(
+        4, "best screened actions (+ the preferred one) refined by gradient ascent", ge=1
+    )
+    beam_iters: int = param(
+        3, "ascent iterations (each one batched line search over all beams)", ge=0
+    )
+    beam_resolution: float = param(
+        0.005, "finest step, fraction of the action half-range", gt=0.0, le=1.0
+    )
+    tie_tolerance: float = param(1e-9, "Q values within this are ties ...", ge=0.0)
+    tie_preference: str = param(
+        "centre",
+        "... broken toward: centre (the zero action) | previous",
+        choices=("centre", "previous"),
+    )
+    candidate_cap: int = param(
+        1024, "most candidate instances for one state's beam search (>= k_neighbours)", ge=1
+    )
 
     # --- kd-tree (Section 1.4, Moore 1991) ---
-    neighbour_search: str = "kdtree"  # kdtree | brute (reference / baseline)
-    rebuild_every: int = 512  # insertions (or tombstones) between kd-tree rebuilds
-    leafsize: int = 16
+    neighbour_search: str = param(
+        "kdtree", "kdtree | brute (reference / baseline)", choices=("kdtree", "brute")
+    )
+    rebuild_every: int = param(512, "insertions (or tombstones) between kd-tree rebuilds", ge=1)
+    leafsize: int = param(16, "most instances in a kd-tree leaf", ge=1)
 
     def __post_init__(self) -> None:
         self.validate()
 
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
-        def need(ok: bool, name: str, what: str) -> None:
-            if not ok:
-                raise ConfigError(f"{name}={getattr(self, name)!r}: {what}")
+        """Every field against its declaration, then the rules that tie fields together."""
+        validate(self, error=ConfigError)
 
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if f.type in ("float", float):
-                if isinstance(v, bool) or not isinstance(v, int | float):
-                    raise ConfigError(f"{f.name}={v!r}: must be a number")
-                setattr(self, f.name, float(v))
-                if f.name not in ("reward_min", "reward_max"):  # these may be unbounded
-                    need(math.isfinite(float(v)), f.name, "must be finite")
-            elif f.type in ("int", int):
-                if isinstance(v, bool) or not (isinstance(v, int) or float(v).is_integer()):
-                    raise ConfigError(f"{f.name}={v!r}: must be an integer")
-                setattr(self, f.name, int(v))
-            elif f.type in ("str", str) and not isinstance(v, str):
-                hint = (
-                    " (YAML reads unquoted off/on/yes/no as booleans: quote it, "
-                    f"{f.name}: \"off\")" if isinstance(v, bool) else ""
-                )  # fmt: skip
-                raise ConfigError(f"{f.name}={v!r}: must be a string{hint}")
-
-        need(0.0 <= self.gamma < 1.0, "gamma", "must be in [0, 1)")
-        need(
-            self.value_estimator in ("single", "double", "clipped"),
-            "value_estimator",
-            "must be single, double or clipped",
+        log_ok = self.sigma_step == "linear" or self.sigma_mode != "full"
+        rules = (  # name, holds, what it must be
+            ("reward_max", self.reward_max > -math.inf, "a number or .inf (no bound)"),
+            ("reward_min", self.reward_min <= self.reward_max, "<= reward_max (-.inf: no bound)"),
+            ("alpha_floor", self.alpha_floor <= self.alpha_initial, "<= alpha_initial"),
+            ("epsilon_floor", self.epsilon_floor <= self.epsilon_initial, "<= epsilon_initial"),
+            ("tau_d", self.tau_d < self.tau_k, "< tau_k"),
+            ("sigma_step", log_ok, "linear with sigma_mode full (log needs diagonal or off)"),
+            ("sigma_min_eig", self.sigma_min_eig < self.sigma_max_eig, "< sigma_max_eig"),
+            ("candidate_cap", self.candidate_cap >= self.k_neighbours, ">= k_neighbours"),
         )
-        for p in ("alpha", "epsilon"):
-            need(
-                getattr(self, f"{p}_schedule") in _SCHEDULE_KINDS,
-                f"{p}_schedule",
-                f"must be one of {_SCHEDULE_KINDS}",
-            )
-            need(
-                getattr(self, f"{p}_unit") in ("step", "episode"),
-                f"{p}_unit",
-                "must be step or episode",
-            )
-            need(getattr(self, f"{p}_decay") >= 0.0, f"{p}_decay", "must be >= 0")
-        need(0.0 < self.alpha_initial <= 1.0, "alpha_initial", "must be in (0, 1]")
-        need(
-            0.0 <= self.alpha_floor <= self.alpha_initial,
-            "alpha_floor",
-            "must be in [0, alpha_initial]",
-        )
-        need(self.visit_exponent >= 0.0, "visit_exponent", "must be >= 0")
-        need(0.0 <= self.trace_lambda <= 1.0, "trace_lambda", "must be in [0, 1]")
-        need(self.trace_length >= 1, "trace_length", "must be >= 1")
-        need(0.0 <= self.alpha_instance_floor <= 1.0, "alpha_instance_floor", "must be in [0, 1]")
-        need(0.0 <= self.epsilon_initial <= 1.0, "epsilon_initial", "must be in [0, 1]")
-        need(
-            0.0 <= self.epsilon_floor <= self.epsilon_initial,
-            "epsilon_floor",
-            "must be in [0, epsilon_initial]",
-        )
-        need(
-            self.exploration_noise in ("uniform", "gaussian"),
-            "exploration_noise",
-            "must be uniform or gaussian",
-        )
-        need(self.exploration_sigma > 0.0, "exploration_sigma", "must be > 0")
-        need(self.bandwidth > 0.0, "bandwidth", "must be > 0")
-        need(self.action_bandwidth >= 0.0, "action_bandwidth", "must be >= 0")
-        need(self.tau_k > 0.0, "tau_k", "must be > 0")
-        need(self.k_neighbours >= 1, "k_neighbours", "must be >= 1")
-        need(self.prior_weight >= 0.0, "prior_weight", "must be >= 0")
-        for name in ("clip_values", "relevance"):
-            need(isinstance(getattr(self, name), bool), name, "must be true or false")
-        need(not math.isnan(self.reward_max) and self.reward_max > -math.inf, "reward_max",
-             "must be a number or .inf (no bound)")
-        need(not math.isnan(self.reward_min) and self.reward_min <= self.reward_max,
-             "reward_min", "must be a number <= reward_max (-.inf: no bound)")
-        need(0.0 <= self.tau_d < self.tau_k, "tau_d", "must be in [0, tau_k)")
-        need(self.store_error_threshold >= 0.0, "store_error_threshold", "must be >= 0")
-        need(self.max_instances >= 2, "max_instances", "must be >= 2")
-        need(
-            self.size_bound_policy in ("average", "fifo", "lru"),
-            "size_bound_policy",
-            "must be average, fifo or lru",
-        )
-        need(self.score_batch >= 1, "score_batch", "must be >= 1")
-        need(self.initial_capacity >= 1, "initial_capacity", "must be >= 1")
-        need(
-            self.sigma_mode in ("off", "diagonal", "full"),
-            "sigma_mode",
-            "must be off, diagonal or full",
-        )
-        need(self.sigma_step in ("linear", "log"), "sigma_step", "must be linear or log")
-        need(
-            self.sigma_step == "linear" or self.sigma_mode != "full",
-            "sigma_step",
-            "log needs sigma_mode diagonal (or off)",
-        )
-        need(self.sigma_lr >= 0.0, "sigma_lr", "must be >= 0")
-        need(0.0 < self.sigma_max_step <= 1.0, "sigma_max_step", "must be in (0, 1]")
-        need(
-            0.0 < self.sigma_min_eig < self.sigma_max_eig,
-            "sigma_min_eig",
-            "must be > 0 and < sigma_max_eig",
-        )
-        need(self.relevance_t > 0.0, "relevance_t", "must be > 0")
-        need(self.relevance_effect >= 0.0, "relevance_effect", "must be >= 0")
-        need(self.relevance_warmup >= 1, "relevance_warmup", "must be >= 1")
-        need(self.relevance_every >= 1, "relevance_every", "must be >= 1")
-        need(self.metric_commit_every >= 1, "metric_commit_every", "must be >= 1")
-        need(self.metric_commit_tol >= 0.0, "metric_commit_tol", "must be >= 0")
-        need(
-            self.scaling in ("auto", "ranges", "running", "none"),
-            "scaling",
-            "must be auto, ranges, running or none",
-        )
-        need(self.scaling_warmup >= 1, "scaling_warmup", "must be >= 1")
-        need(self.screen_points >= 3, "screen_points", "must be >= 3")
-        need(self.n_beams >= 1, "n_beams", "must be >= 1")
-        need(self.beam_iters >= 0, "beam_iters", "must be >= 0")
-        need(0.0 < self.beam_resolution <= 1.0, "beam_resolution", "must be in (0, 1]")
-        need(self.tie_tolerance >= 0.0, "tie_tolerance", "must be >= 0")
-        need(
-            self.tie_preference in ("centre", "previous"),
-            "tie_preference",
-            "must be centre or previous",
-        )
-        need(self.candidate_cap >= self.k_neighbours, "candidate_cap", "must be >= k_neighbours")
-        need(
-            self.neighbour_search in ("kdtree", "brute"),
-            "neighbour_search",
-            "must be kdtree or brute",
-        )
-        need(self.rebuild_every >= 1, "rebuild_every", "must be >= 1")
-        need(self.leafsize >= 1, "leafsize", "must be >= 1")
+        for name, holds, what in rules:
+            if not holds:
+                raise ConfigError(f"{name}={getattr(self, name)!r}: must be {what}")
 
     # ------------------------------------------------------------------ (de)serialisation
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> LearnerConfig:
         """Build from a mapping; unknown keys and out-of-range values raise ConfigError."""
-        data = dict(data or {})
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ConfigError(f"unknown learner config key(s): {', '.join(unknown)}")
+        data = refuse_unknown(cls, dict(data or {}), "learner config key", ConfigError)
         return cls(**data)
 
     @classmethod

@@ -19,26 +19,21 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from highway_sim.validation import param, validate
+
 BUDGET_MODES = ("time", "updates")
 
 
 @dataclass
 class BudgetConfig:
-    mode: str = "updates"  # time | updates
-    time: float = 0.005  # [s] per control step (mode time)
-    updates: int = 5  # updates per control step (mode updates)
-    max_updates: int = 10000  # hard cap per slice in time mode
+    mode: str = param("updates", "time | updates", choices=BUDGET_MODES)
+    time: float = param(0.005, "[s] per control step (mode time)", ge=0.0, finite=False)
+    updates: int = param(5, "updates per control step (mode updates)", ge=0)
+    max_updates: int = param(10000, "hard cap per slice in time mode", ge=1)
 
     def __post_init__(self) -> None:
-        if self.mode not in BUDGET_MODES:
-            raise ValueError(f"budget_mode={self.mode!r}: must be one of {BUDGET_MODES}")
-        if not self.time >= 0.0:
-            raise ValueError(f"budget_time={self.time!r}: must be >= 0 seconds")
-        if int(self.updates) != self.updates or self.updates < 0:
-            raise ValueError(f"budget_updates={self.updates!r}: must be an integer >= 0")
-        if self.max_updates < 1:
-            raise ValueError(f"max_updates={self.max_updates!r}: must be >= 1")
-        self.updates = int(self.updates)
+        # the planner's parameters are budget_mode, budget_time, budget_updates
+        validate(self, "budget_{name}={value!r}: must be {rule}")
 
 
 class Budget:

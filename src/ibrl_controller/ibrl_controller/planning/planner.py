@@ -13,13 +13,16 @@ call observe() + plan() between control steps, never concurrently with the learn
 from __future__ import annotations
 
 import logging
+import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
+from highway_sim.validation import param, refuse_unknown, validate
+
 from ..learner.planning_api import ABSURD, PlanningLearner
-from .budget import Budget, BudgetConfig
+from .budget import BUDGET_MODES, Budget, BudgetConfig
 from .dbn import DBNModel
 from .kernel_sweep import OUTCOMES, KernelSweep
 from .propagation import ValuePropagation
@@ -54,65 +57,83 @@ _log = logging.getLogger(__name__)
 class PlannerConfig:
     """Planner parameters (config/planner.yaml, planner_node's ROS parameters)."""
 
-    strategy: str = "prioritized_sweeping"  # none|dyna|forward|backward|prioritized_sweeping
-    budget_mode: str = "updates"  # time | updates
-    budget_time: float = 0.005  # [s] per control step (budget_mode time)
-    budget_updates: int = 500  # backups per control step (budget_mode updates)
-    backup: str = "batched"  # prioritized_sweeping: batched (kernel_sweep.py) | single (per pair)
-    batch_size: int = 256  # batched: backups per batch (the largest priorities)
-    refreshes: int = 8  # batched: successor argsups re-searched per slice (time mode: per batch)
-    stale_distance: float = 0.25  # batched: successor move [kernel units] that stales its argsup
-    outcomes: str = "model"  # batched, dyna: (s', r, term) from model|observed_reward|observed
-    samples_capacity: int = 50_000  # dyna with observed outcomes: real transitions kept
-    reward_max: float = float("inf")  # the task's reward bound: the reward model never above it
-    horizon: int = 5  # forward: simulated steps per rollout
-    rollout_noise: float = 0.3  # forward: first-action noise of later rollouts (half-range)
-    predecessors: int = 8  # backward / sweeping: predecessors looked up per state
-    min_priority: float = 1e-5  # sweeping: smaller priorities are not queued
-    model_change_tol: float = 1e-3  # sweeping: relative model change that raises priorities
-    model_push_cap: int = 32  # sweeping: most instances queued per model change
-    refresh_every: int = 20  # [observations] successor index rebuilt at most this often
-    index_shard: int = 4096  # [instances] successor-index shard (two budgeted pieces)
-    maintenance_batch: int = 2048  # [instances] sweeping model-change pass: one piece
-    maintenance_share: float = 0.5  # time mode: share of a slice deferred work may use first
-    alpha_scale: float = 0.5  # planning step size = alpha_scale * alpha(t) ...
-    alpha_max: float = 0.5  # ... at most this
-    require_support: bool = True  # skip pairs whose predicted s' has no instance near it
-    structure: tuple[str, ...] = LANE_STRUCTURE  # DBN parents (dbn.py syntax)
-    terminal: str = "abs(lateral_offset) > 2.0"  # predicted-terminal predicate on s' ('' none)
-    ridge: float = 1e-3  # RLS prior P0 = I / ridge
-    forgetting: float = 1.0  # RLS forgetting factor in (0, 1] (1: none)
-    error_rate: float = 0.01  # rate of the running residual / error averages
-    seed: int = 0
+    strategy: str = param(
+        "prioritized_sweeping",
+        "none | dyna | forward | backward | prioritized_sweeping",
+        choices=tuple(STRATEGIES),
+    )
+    budget_mode: str = param("updates", "time | updates", choices=BUDGET_MODES)
+    budget_time: float = param(
+        0.005, "[s] per control step (budget_mode time)", ge=0.0, finite=False
+    )
+    budget_updates: int = param(500, "backups per control step (budget_mode updates)", ge=0)
+    backup: str = param(
+        "batched",
+        "prioritized_sweeping: batched (kernel_sweep.py) | single (per pair)",
+        choices=("batched", "single"),
+    )
+    batch_size: int = param(256, "batched: backups per batch (the largest priorities)", ge=1)
+    refreshes: int = param(
+        8, "batched: successor argsups re-searched per slice (time mode: per batch)", ge=0
+    )
+    stale_distance: float = param(
+        0.25,
+        "batched: successor move [kernel units] that stales its argsup (inf: never)",
+        ge=0.0,
+        finite=False,
+    )
+    outcomes: str = param(
+        "model",
+        "batched, dyna: (s', r, term) from model | observed_reward | observed",
+        choices=OUTCOMES,
+    )
+    samples_capacity: int = param(
+        50_000, "dyna with observed outcomes: real transitions kept", ge=1
+    )
+    reward_max: float = param(
+        math.inf,
+        "the task's reward bound: the reward model never above it (inf: none)",
+        finite=False,
+    )
+    horizon: int = param(5, "forward: simulated steps per rollout", ge=1)
+    rollout_noise: float = param(
+        0.3, "forward: first-action noise of later rollouts (half-range)", ge=0.0
+    )
+    predecessors: int = param(8, "backward / sweeping: predecessors looked up per state", ge=1)
+    min_priority: float = param(1e-5, "sweeping: smaller priorities are not queued", ge=0.0)
+    model_change_tol: float = param(
+        1e-3, "sweeping: relative model change that raises priorities", ge=0.0
+    )
+    model_push_cap: int = param(32, "sweeping: most instances queued per model change", ge=1)
+    refresh_every: int = param(
+        20, "[observations] successor index rebuilt at most this often", ge=1
+    )
+    index_shard: int = param(4096, "[instances] successor-index shard (two budgeted pieces)", ge=1)
+    maintenance_batch: int = param(2048, "[instances] sweeping model-change pass: one piece", ge=1)
+    maintenance_share: float = param(
+        0.5, "time mode: share of a slice deferred work may use first", ge=0.0, le=1.0
+    )
+    alpha_scale: float = param(
+        0.5, "planning step size = alpha_scale * alpha(t) ...", gt=0.0, le=1.0
+    )
+    alpha_max: float = param(0.5, "... at most this", gt=0.0, le=1.0)
+    require_support: bool = param(True, "skip pairs whose predicted s' has no instance near it")
+    structure: tuple[str, ...] = param(LANE_STRUCTURE, "DBN parents (dbn.py syntax)")
+    terminal: str = param(
+        "abs(lateral_offset) > 2.0", "predicted-terminal predicate on s' ('' none)"
+    )
+    ridge: float = param(1e-3, "RLS prior P0 = I / ridge", gt=0.0)
+    forgetting: float = param(1.0, "RLS forgetting factor in (0, 1] (1: none)", gt=0.0, le=1.0)
+    error_rate: float = param(0.01, "rate of the running residual / error averages", ge=0.0, le=1.0)
+    seed: int = param(0, "seeds the planner's random numbers", ge=0)
 
     def __post_init__(self) -> None:
-        self.structure = tuple(self.structure)
-        if self.strategy not in STRATEGIES:
-            raise ValueError(f"strategy={self.strategy!r}: must be one of {list(STRATEGIES)}")
-        if self.backup not in ("batched", "single"):
-            raise ValueError(f"backup={self.backup!r}: must be 'batched' or 'single'")
-        if self.outcomes not in OUTCOMES:
-            raise ValueError(f"outcomes={self.outcomes!r}: must be one of {list(OUTCOMES)}")
+        validate(self)
         batched = self.strategy == "prioritized_sweeping" and self.backup == "batched"
         if self.outcomes != "model" and not (batched or self.strategy == "dyna"):
             raise ValueError(f"outcomes={self.outcomes!r}: only dyna and batched prioritized "
                              f"sweeping use it (strategy {self.strategy!r}, backup "
                              f"{self.backup!r})")  # fmt: skip
-        if int(self.refreshes) < 0:
-            raise ValueError(f"refreshes={self.refreshes!r}: must be >= 0")
-        if np.isnan(float(self.reward_max)):
-            raise ValueError("reward_max: must be a number (.inf: no bound)")
-        for name in ("horizon", "predecessors", "model_push_cap", "refresh_every",
-                     "index_shard", "maintenance_batch", "batch_size",
-                     "samples_capacity"):  # fmt: skip
-            if int(getattr(self, name)) < 1:
-                raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 1")
-        for name in ("min_priority", "model_change_tol", "rollout_noise"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"{name}={getattr(self, name)!r}: must be >= 0")
-        if not 0.0 <= self.maintenance_share <= 1.0:
-            raise ValueError(f"maintenance_share={self.maintenance_share!r}: must be in [0, 1]")
-        self.budget()  # validates the budget fields
 
     @classmethod
     def from_yaml(cls, path, overrides: dict | None = None) -> PlannerConfig:
@@ -138,11 +159,7 @@ class PlannerConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> PlannerConfig:
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"unknown planner parameter(s): {', '.join(unknown)}")
-        return cls(**data)
+        return cls(**refuse_unknown(cls, data, "planner parameter"))
 
     def budget(self) -> BudgetConfig:
         return BudgetConfig(self.budget_mode, self.budget_time, self.budget_updates)
