@@ -66,6 +66,7 @@ PENDULUM_MODEL = {
     "reward_max": 0.0,
     # Dyna's per-pair backups (fresh argsups): the batched sweep does less here (docs/results.md)
     "strategy": "dyna",
+    "backup": "single",
     "outcomes": "model",
     "budget_updates": 50,
 }

@@ -319,14 +319,16 @@ def test_planning_controller_trains_headless(strategy):
     assert run()[0] == rewards  # same seed, same result
 
 
-def sweep_on_a_quadratic_reward(outcomes: str, steps: int = 300, strategy="prioritized_sweeping"):
+def sweep_on_a_quadratic_reward(outcomes: str, steps: int = 300, strategy="prioritized_sweeping",
+                                backup="batched"):  # fmt: skip
     """Real learner steps on pos' = clip(pos + 0.3 move), reward -pos'^2, with a DBN whose
     reward node is linear in pos (it cannot fit the reward) and the batched sweep planning."""
     cfg = LearnerConfig(value_estimator="single", bandwidth=0.1, scaling="ranges",
                         sigma_mode="off", tau_d=0.05, epsilon_initial=0.5)  # fmt: skip
     learner = IBRLLearner(1, [-1.0], [1.0], cfg, [-2.0], [2.0], seed=0)
     model = DBNModel(("pos",), ("move",), ["pos' <- pos, move", "reward <- pos"], ridge=1e-6)
-    pc = PlannerConfig(strategy=strategy, outcomes=outcomes, budget_updates=8, samples_capacity=200)
+    pc = PlannerConfig(strategy=strategy, outcomes=outcomes, budget_updates=8, samples_capacity=200,
+                       backup=backup)  # fmt: skip
     planner = Planner(learner, model, pc.strategy, pc.budget(), pc)
     rng = np.random.default_rng(1)
     for t in range(steps):  # the controller's order: act on s', then observe (s, a, r, s')
@@ -383,7 +385,7 @@ def test_unknown_or_unused_outcomes_are_refused():
 def test_dyna_with_observed_outcomes_replays_recorded_transitions(outcomes):
     """Dyna's sample model keeps the last samples_capacity real transitions and backs up their
     observed reward (and successor, with observed) instead of the model's prediction."""
-    learner, planner = sweep_on_a_quadratic_reward(outcomes, steps=300, strategy="dyna")
+    learner, planner = sweep_on_a_quadratic_reward(outcomes, 300, "dyna", backup="single")
     samples = planner.samples
     assert samples.count == 300 and len(samples) == 200  # the last 200 of 300
     true_next = np.clip(samples.x[:, 0] + 0.3 * samples.x[:, 1], -2.0, 2.0)
@@ -403,5 +405,25 @@ def test_dyna_with_observed_outcomes_replays_recorded_transitions(outcomes):
 
 
 def test_model_outcomes_keep_no_samples():
-    _, planner = sweep_on_a_quadratic_reward("model", steps=40, strategy="dyna")
+    _, planner = sweep_on_a_quadratic_reward("model", steps=40, strategy="dyna", backup="single")
     assert planner.samples is None and planner.stats.transitions == 40
+
+
+def test_batched_dyna_backs_up_rows_drawn_at_random():
+    """Dyna on the batched sweep: the same backups as prioritized sweeping, but the rows of a
+    batch are drawn uniformly, not the largest |delta| first."""
+    learner, planner = sweep_on_a_quadratic_reward("model", steps=300, strategy="dyna")
+    sweep = planner.sweep
+    assert sweep is not None and sweep.selection == "uniform" and planner.samples is None
+    assert planner.stats.updates > 0
+    learner.q.check_consistency()
+    ids = sweep.sync()
+    before = learner.q.memory.q.copy()
+    n = len(ids) // 4
+    assert sweep.batch(ids, limit=n) > 0
+    moved = np.flatnonzero(np.any(learner.q.memory.q != before, axis=0))
+    mag = np.abs(sweep.last_delta[:, ids]).max(0)
+    top = set(ids[np.argsort(-mag)[:n]].tolist())
+    assert len(moved) <= n and not set(moved.tolist()) <= top  # not the priority order
+    _, ps = sweep_on_a_quadratic_reward("model", steps=300)
+    assert ps.sweep.selection == "priority"

@@ -15,7 +15,8 @@ is a sparse row-times-vector product. A backup of row i moves its stored value,
 Q_{t,i} += alpha delta_{t,i}: kernel regression is an averager (Gordon 1995), so these backups
 contract to one fixed point. One batch computes every row's delta (the priorities, exact for
 the cached matrix), backs up the ``batch_size`` rows of largest |delta| (priorities decide what
-is backed up first), and alternates the tables. A batch is batch_size rows, or 1 % of them in a
+is backed up first; ``selection: uniform`` draws them at random instead, which is Dyna on the
+same backups), and alternates the tables. A batch is batch_size rows, or 1 % of them in a
 larger memory (the pass over every row then costs as much as the backups it chooses). The
 double estimator is van Hasselt's pairing:
 table t selects a*_t, the other table evaluates it ("clipped": the min of the tables evaluates).
@@ -66,6 +67,7 @@ _SLOT_ARRAYS = (
 )
 
 OUTCOMES = ("model", "observed_reward", "observed")
+SELECTIONS = ("priority", "uniform")
 
 
 @dataclass
@@ -143,9 +145,16 @@ class KernelSweep:
     def __init__(self, learner: PlanningLearner, model, batch_size: int = 256, refreshes: int = 8,
                  refresh_every: int = 20, stale_distance: float = 0.25,
                  require_support: bool = True, alpha_scale: float = 1.0,
-                 alpha_max: float = 0.5, outcomes: str = "model") -> None:  # fmt: skip
+                 alpha_max: float = 0.5, outcomes: str = "model", selection: str = "priority",
+                 rng: np.random.Generator | None = None) -> None:  # fmt: skip
         if outcomes not in OUTCOMES:
             raise ValueError(f"outcomes={outcomes!r}: must be one of {list(OUTCOMES)}")
+        if selection not in SELECTIONS:
+            raise ValueError(f"selection={selection!r}: must be one of {list(SELECTIONS)}")
+        # priority: prioritized sweeping (largest |delta| first); uniform: Dyna (Sutton 1990),
+        # rows drawn uniformly at random, so the two strategies differ only in what they choose
+        self.selection = selection
+        self.rng = rng if rng is not None else np.random.default_rng(0)
         self.learner, self.q, self.model = learner, learner.q, model
         self.outcomes = outcomes
         self.batch_size, self.refreshes = max(1, int(batch_size)), max(0, int(refreshes))
@@ -280,7 +289,10 @@ class KernelSweep:
         never = ~self.searched[:, live].all(0)
         stale = self.stale[:, live].any(0)
         age = self.stats.batches - self.searched_at[:, live].min(0)
-        key = np.abs(self.last_delta[:, live]).max(0) * (1.0 + age / 64.0) + 1e-12 * age
+        if self.selection == "uniform":  # Dyna: never searched and stale first, then at random
+            key = self.rng.random(len(live))
+        else:
+            key = np.abs(self.last_delta[:, live]).max(0) * (1.0 + age / 64.0) + 1e-12 * age
         key = np.where(stale, 1e6 + key, key)
         key = np.where(never, np.inf, key)
         n = min(n, len(live))
@@ -338,7 +350,12 @@ class KernelSweep:
         st.mean_abs_delta, st.max_abs_delta = float(mag.mean()), float(mag.max())
         n = max(self.batch_size, len(rows) // 100)
         n = min(n if limit is None else min(n, limit), len(rows))
-        top = np.argpartition(-mag, n - 1)[:n] if n < len(rows) else np.arange(len(rows))
+        if n >= len(rows):
+            top = np.arange(len(rows))
+        elif self.selection == "uniform":
+            top = self.rng.choice(len(rows), n, replace=False)
+        else:
+            top = np.argpartition(-mag, n - 1)[:n]
         top = top[mag[top] > 0.0]
         if len(top) == 0:
             return 0

@@ -38,6 +38,9 @@ STRATEGIES: dict[str, type[Strategy]] = {
     "backward": BackwardSearch,
     "prioritized_sweeping": PrioritizedSweeping,
 }
+# strategies with a batched form (kernel_sweep.KernelSweep: the same backups, chosen by
+# priority or uniformly at random)
+BATCHED_STRATEGIES = ("prioritized_sweeping", "dyna")
 
 # The lane-following structure (config/planner.yaml has the same, documented): which parents
 # each next-state variable and the reward depend on. Unlisted nodes get all state and action
@@ -69,7 +72,8 @@ class PlannerConfig:
     budget_updates: int = param(500, "backups per control step (budget_mode updates)", ge=0)
     backup: str = param(
         "batched",
-        "prioritized_sweeping: batched (kernel_sweep.py) | single (per pair)",
+        "prioritized_sweeping and dyna: batched (kernel_sweep.py; dyna draws its rows at random) "
+        "| single (per pair)",
         choices=("batched", "single"),
     )
     batch_size: int = param(256, "batched: backups per batch (the largest priorities)", ge=1)
@@ -129,7 +133,7 @@ class PlannerConfig:
 
     def __post_init__(self) -> None:
         validate(self)
-        batched = self.strategy == "prioritized_sweeping" and self.backup == "batched"
+        batched = self.strategy in BATCHED_STRATEGIES and self.backup == "batched"
         if self.outcomes != "model" and not (batched or self.strategy == "dyna"):
             raise ValueError(f"outcomes={self.outcomes!r}: only dyna and batched prioritized "
                              f"sweeping use it (strategy {self.strategy!r}, backup "
@@ -249,13 +253,16 @@ class Planner:
         self.successors = SuccessorIndex(self.q, model, cfg.refresh_every, cfg.index_shard)
         self.sweep: KernelSweep | None = None
         self.samples: TransitionSamples | None = None
-        if cfg.strategy == "dyna" and cfg.outcomes != "model":
+        batched = cfg.strategy in BATCHED_STRATEGIES and cfg.backup == "batched"
+        if cfg.strategy == "dyna" and cfg.outcomes != "model" and not batched:
             self.samples = TransitionSamples(self.q.state_dim, self.q.action_dim,
                                              cfg.samples_capacity)  # fmt: skip
-        if cfg.strategy == "prioritized_sweeping" and cfg.backup == "batched":
+        if batched:
+            selection = "uniform" if cfg.strategy == "dyna" else "priority"
             self.sweep = KernelSweep(learner, model, cfg.batch_size, cfg.refreshes,
                                      cfg.refresh_every, cfg.stale_distance, cfg.require_support,
-                                     cfg.alpha_scale, cfg.alpha_max, cfg.outcomes)  # fmt: skip
+                                     cfg.alpha_scale, cfg.alpha_max, cfg.outcomes, selection,
+                                     self.rng)  # fmt: skip
             self.strategy: Strategy = NoPlanning(self)
         else:
             self.strategy = STRATEGIES[cfg.strategy](self)
