@@ -35,7 +35,14 @@ STATE_DIM = 4
 NAMES = ("s0", "s1", "s2", "s3")
 STRUCTURE = ("s0' <- s0, s1", "s1' <- s1, steering", "s2' <- s2", "s3' <- s3",
              "reward <- sq(s0'), sq(s1')")  # fmt: skip
-STRATEGIES = ("dyna", "forward", "backward", "prioritized_sweeping", "prioritized_sweeping_batched")
+STRATEGIES = (
+    "dyna",
+    "dyna_batched",
+    "forward",
+    "backward",
+    "prioritized_sweeping",
+    "prioritized_sweeping_batched",
+)
 
 
 def make(n: int, strategy: str, rng, updates: int = 10) -> tuple[IBRLLearner, Planner]:
@@ -92,8 +99,12 @@ def main() -> None:
     ap.add_argument("--slices", type=int, default=40, help="observe+plan slices per run")
     ap.add_argument("--time-slices", type=int, default=200, help="slices in time mode")
     ap.add_argument("--updates", type=int, default=10, help="updates per slice (updates mode)")
-    ap.add_argument("--batched-updates", type=int, default=500,
-                    help="backups per slice of the batched sweep (updates mode)")
+    ap.add_argument(
+        "--batched-updates",
+        type=int,
+        default=500,
+        help="backups per slice of the batched sweep (updates mode)",
+    )
     ap.add_argument("--budget-time", type=float, default=0.005, help="[s] time-mode slice")
     ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                     help="the budget's clock: wall (perf_counter, as deployed) or cpu "
@@ -155,10 +166,14 @@ def main() -> None:
             if strategy.startswith("prioritized_sweeping"):
                 headline[f"{'batched' if batched else 'single'}_backups_per_s@{n}"] = round(rate)
                 headline[f"{'batched' if batched else 'single'}_backups_per_cpu_s@{n}"] = round(
-                    cpu_rate)
+                    cpu_rate
+                )
             if batched:
-                print(f"    batched sweep: {planner.sweep.stats}; cache warm-up {warm:.1f} CPU s "
-                      f"({n / max(warm, 1e-9):.0f} argsups/s)", flush=True)
+                print(
+                    f"    batched sweep: {planner.sweep.stats}; cache warm-up {warm:.1f} CPU s "
+                    f"({n / max(warm, 1e-9):.0f} argsups/s)",
+                    flush=True,
+                )
             if a.verbose:
                 print(
                     f"    update {planner.budget.update_cost * 1e3:.2f} ms, pieces "

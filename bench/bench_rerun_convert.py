@@ -35,6 +35,7 @@ def main() -> int:
         os.environ.setdefault("XDG_DATA_HOME", f"{tmp}/data")
         from ibrl_controller.viz.convert import convert_bag
         from ibrl_controller.viz.live import LiveViz
+
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "test"))
         from synthetic_drive import synthesize_drive, write_bag  # test data
 

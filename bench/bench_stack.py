@@ -275,8 +275,13 @@ def main() -> None:
         hl = bench_headless(args)
         rows.append(("headless training (no ROS)", f"{hl['steps_per_s']:,.0f} steps/s", "-"))
         hp = bench_headless_planning(args)
-        rows.append((f"headless training + {hp['strategy']} (config/planner.yaml budget)",
-                     f"{hp['steps_per_s']:,.0f} steps/s ({hp['cpu_ms']:.2f} ms CPU/step)", "-"))
+        rows.append(
+            (
+                f"headless training + {hp['strategy']} (config/planner.yaml budget)",
+                f"{hp['steps_per_s']:,.0f} steps/s ({hp['cpu_ms']:.2f} ms CPU/step)",
+                "-",
+            )
+        )
         headline["headless_planning_cpu_ms_per_step"] = round(hp["cpu_ms"], 3)
     if not args.skip_realtime:
         rt = bench_realtime(args)
@@ -291,9 +296,13 @@ def main() -> None:
                      f"(max {rp['max']:.2f}, n={rp['n']}); {rp['backups_per_step']:.0f} backups "
                      "per control step", f">= 1000 backups, p99 <= 3 ms: "
                      f"{'ok' if ok else 'MISSED'}"))  # fmt: skip
-        headline.update({"realtime_20hz_p99_ms": round(rt["p99"], 3),
-                         "realtime_10hz_planner_p99_ms": round(rp["p99"], 3),
-                         "realtime_10hz_backups_per_step": round(rp["backups_per_step"])})
+        headline.update(
+            {
+                "realtime_20hz_p99_ms": round(rt["p99"], 3),
+                "realtime_10hz_planner_p99_ms": round(rp["p99"], 3),
+                "realtime_10hz_backups_per_step": round(rp["backups_per_step"]),
+            }
+        )
     print("| measurement | figure | target |\n|---|---|---|")
     for row in rows:
         print("| " + " | ".join(row) + " |")

@@ -243,6 +243,7 @@ def fuzz(name: str, seconds: float, seed: int, rate_hz: float = 400.0) -> Report
             problem = output_problem(topic, msg)
             if problem and len(rep.bad_outputs) < 20:
                 rep.bad_outputs.append(problem)
+
         return on
 
     for topic, typ in t.outputs.items():

@@ -77,8 +77,13 @@ def make_planner(agent: IBRLAgent, overrides: dict):
     from ibrl_controller.planning import Planner, PlannerConfig
 
     cfg = PlannerConfig.from_dict({**PENDULUM_MODEL, **overrides})
-    return Planner.build(agent.learner, cfg, state_names=("cos", "sin", "thdot"),
-                         action_names=("torque",), state_scale=np.array([1.0, 1.0, 8.0]))
+    return Planner.build(
+        agent.learner,
+        cfg,
+        state_names=("cos", "sin", "thdot"),
+        action_names=("torque",),
+        state_scale=np.array([1.0, 1.0, 8.0]),
+    )
 
 
 def train_with_replay(agent: IBRLAgent, env, args, report) -> list[float]:
@@ -113,12 +118,20 @@ def train_with_replay(agent: IBRLAgent, env, args, report) -> list[float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--episodes", type=int, default=None, help="training episodes")
-    ap.add_argument("--steps", type=int, default=None,
-                    help="training environment steps (instead of --episodes; default 10000)")
-    ap.add_argument("--no-plan", dest="plan", action="store_false",
-                    help="model-free: no planner")
-    ap.add_argument("--set-planner", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a PlannerConfig field (YAML value), repeatable")
+    ap.add_argument(
+        "--steps",
+        type=int,
+        default=None,
+        help="training environment steps (instead of --episodes; default 10000)",
+    )
+    ap.add_argument("--no-plan", dest="plan", action="store_false", help="model-free: no planner")
+    ap.add_argument(
+        "--set-planner",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a PlannerConfig field (YAML value), repeatable",
+    )
     ap.add_argument("--eval-episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(

@@ -70,8 +70,11 @@ def test_running_nodes_listen_on_loopback_only(make_node, spin_until):
 def test_the_network_switch_uses_every_interface():
     probe = ("import time, rclpy; rclpy.init(); n = rclpy.create_node('probe'); "
              "time.sleep(0.5); print('ready', flush=True); time.sleep(30)")  # fmt: skip
-    env = {k: v for k, v in ros_env().items()
-           if k not in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    env = {
+        k: v
+        for k, v in ros_env().items()
+        if k not in ("FASTDDS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")
+    }
     env["IBRL_DDS_NETWORK"] = "1"
     env.pop("IBRL_CLAIMED_DOMAIN")  # so that isolate() runs again in the child
     script = f"from ibrl_controller.ros_isolation import isolate; isolate(False); {probe}"

@@ -146,8 +146,25 @@ def test_lane_planning_smoke_saves_each_run_and_prints_its_table(tmp_path):
     JSON is complete and --table reads it back."""
     script = ROOT / "bench" / "experiments" / "lane_planning.py"
     out = tmp_path / "lane.json"
-    args = [sys.executable, str(script), "--seeds", "0", "--trials", "2", "--trial-time", "3",
-            "--backups", "0", "50", "--workers", "1", "--eval-trials", "1", "--out", str(out)]
+    args = [
+        sys.executable,
+        str(script),
+        "--seeds",
+        "0",
+        "--trials",
+        "2",
+        "--trial-time",
+        "3",
+        "--backups",
+        "0",
+        "50",
+        "--workers",
+        "1",
+        "--eval-trials",
+        "1",
+        "--out",
+        str(out),
+    ]
     proc = subprocess.run(args, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     runs = json.loads(out.read_text())["runs"]

@@ -1,8 +1,6 @@
 """The DoIBRLStep agent (Figure 1): episodes, terminal/truncated transitions, evaluate mode,
 input validation that never corrupts the memory, the over-estimation remedy, Gymnasium."""
 
-
-
 import numpy as np
 import pytest
 

@@ -1,8 +1,6 @@
 """Save / load: identical predictions, actions and continuation (RNG); atomic writes; corrupt,
 truncated or incompatible files are refused with a clear error."""
 
-
-
 import json
 
 import numpy as np

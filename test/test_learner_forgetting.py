@@ -2,8 +2,6 @@
 in region B, the instance-based Q keeps its error on A, while a global linear approximator and a
 small MLP trained the same way (online SGD) degrade."""
 
-
-
 import numpy as np
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig

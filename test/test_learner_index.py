@@ -1,8 +1,6 @@
 """The kd-tree index stays exact (equals brute force) under any add/remove/average/rebuild
 sequence; candidate sets for the beam search contain every possible neighbour."""
 
-
-
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st

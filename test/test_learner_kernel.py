@@ -1,7 +1,5 @@
 """Kernel regression, its gradients (action, Sigma) and the TD update (Eq. 2)."""
 
-
-
 import numpy as np
 import pytest
 

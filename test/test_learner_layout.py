@@ -26,7 +26,7 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
         state[node] = 1
         for nxt in sorted(graph.get(node, ())):
             if state.get(nxt) == 1:
-                return [*path[path.index(nxt):], nxt]  # on the path: the cycle closes here
+                return [*path[path.index(nxt) :], nxt]  # on the path: the cycle closes here
             if nxt in graph and state.get(nxt) is None and (found := visit(nxt, [*path, nxt])):
                 return found
         state[node] = 2

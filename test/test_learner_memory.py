@@ -1,8 +1,6 @@
 """Growth control (tau_d, epsilon gates), the size bound (averaging by score, FIFO, LRU) and
 memory growth (Section 1.3)."""
 
-
-
 import numpy as np
 import pytest
 

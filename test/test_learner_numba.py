@@ -110,7 +110,18 @@ def test_prune_k_keeps_every_candidate_among_the_k_nearest():
         a_hi = min(a_lo + rng.uniform(0.0, 0.3), 1.0)
         sub, vert = np.arange(nc), -b2[0] / (2.0 * m00)
         n, ub = _prune_k(
-            sub, nc, a_lo, a_hi, rel_a, b2, vert, m00, k, tau2, np.empty(nc), np.empty(nc),
+            sub,
+            nc,
+            a_lo,
+            a_hi,
+            rel_a,
+            b2,
+            vert,
+            m00,
+            k,
+            tau2,
+            np.empty(nc),
+            np.empty(nc),
             np.empty(k),
         )
         kept = set(sub[:n].tolist())
@@ -294,7 +305,11 @@ def test_checkpoint_mid_rebuild_continues_identically(tmp_path, phase, sigma_mod
     # full: Sigma commits make L non-diagonal, so candidates need the second tree (over y)
     metric = {"metric_commit_every": 150, "metric_commit_tol": 0.0, "sigma_lr": 1.0}
     cfg = LearnerConfig(
-        max_instances=300, rebuild_every=64, tau_d=0.05, bandwidth=0.2, sigma_mode=sigma_mode,
+        max_instances=300,
+        rebuild_every=64,
+        tau_d=0.05,
+        bandwidth=0.2,
+        sigma_mode=sigma_mode,
         **(metric if sigma_mode == "full" else {}),
     )
     ag = IBRLLearner(2, [-1.0], [1.0], cfg, -np.ones(2), np.ones(2), seed=3)

@@ -1,7 +1,5 @@
 """argsup by beam search (Section 1.2): global maximum of a multimodal Q, ties, 2-D actions."""
 
-
-
 import numpy as np
 import pytest
 

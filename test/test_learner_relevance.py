@@ -20,7 +20,7 @@ def factored_step(s, a, rng):
         c_,
         rng.uniform(-1, 1),
     ])  # fmt: skip
-    return nxt, -b_**2
+    return nxt, -(b_**2)
 
 
 def fed(rel: Relevance, n: int, seed: int = 0) -> Relevance:

@@ -337,7 +337,7 @@ def sweep_on_a_quadratic_reward(outcomes: str, steps: int = 300, strategy="prior
             s = rng.uniform(-2, 2, 1)
             a = learner.step(s, 0.0)
         s2 = np.clip(s + 0.3 * a, -2.0, 2.0)
-        r = float(-s2[0] ** 2)
+        r = float(-(s2[0] ** 2))
         a2 = learner.step(s2, r)
         planner.observe(s, a, r, s2, False)
         planner.plan()

@@ -1,6 +1,5 @@
 """The Gymnasium environment over the simulator core."""
 
-
 import gymnasium as gym
 import numpy as np
 import pytest

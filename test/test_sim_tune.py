@@ -1,7 +1,5 @@
 """The hill-climbing tuner improves poor gains and writes a loadable gains file."""
 
-
-
 from highway_sim.handcoded import HandcodedGains, load_handcoded_gains
 from highway_sim.tune import evaluate, hill_climb, main
 

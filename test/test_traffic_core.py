@@ -90,8 +90,21 @@ def test_lead_profiles():
     sin = profile_from_mapping({"kind": "sinusoidal", "speed": 20.0, "amplitude": 3.0,
                                 "period": 8.0})  # fmt: skip
     assert sin.speed_at(2.0) == pytest.approx(23.0) and sin.speed_at(6.0) == pytest.approx(17.0)
-    brake = profile_from_mapping({"kind": "braking", "speed": 25.0, "events": [
-        {"time": 10.0, "deceleration": 5.0, "to_speed": 5.0, "hold": 2.0, "acceleration": 2.0}]})
+    brake = profile_from_mapping(
+        {
+            "kind": "braking",
+            "speed": 25.0,
+            "events": [
+                {
+                    "time": 10.0,
+                    "deceleration": 5.0,
+                    "to_speed": 5.0,
+                    "hold": 2.0,
+                    "acceleration": 2.0,
+                }
+            ],
+        }
+    )
     assert brake.speed_at(10.0) == 25.0
     assert brake.speed_at(12.0) == pytest.approx(15.0)  # braking at 5 m/s^2
     assert brake.speed_at(15.0) == pytest.approx(5.0)  # held (14 s .. 16 s)
@@ -248,8 +261,12 @@ def test_ibrl_two_dimensional_action_steering_and_acceleration():
     from ibrl_controller.controller import ControllerConfig, ControllerCore
     from ibrl_controller.training import run_trial
 
-    cfg = ControllerConfig(features=("lookahead_offset_sqrt", "gap_error", "relative_speed"),
-                           steering="learned", throttle="learned", acceleration_range=6.0)
+    cfg = ControllerConfig(
+        features=("lookahead_offset_sqrt", "gap_error", "relative_speed"),
+        steering="learned",
+        throttle="learned",
+        acceleration_range=6.0,
+    )
     core = ControllerCore(cfg)
     lo, hi = core.action_box()
     assert core.learner.action_dim == 2 and list(hi) == [0.05, 6.0] and list(lo) == [-0.05, -6.0]

@@ -64,13 +64,21 @@ class TrafficListener:
         self.last = None
         self.pub = node.create_publisher(VehicleCommand, "/vehicle/command", STATE_QOS)
         node.create_subscription(VehicleState, "/vehicle/state", self._state, STATE_QOS)
-        node.create_subscription(LaneGeometry, "/lane/geometry",
-                                 lambda m: self._done(self.sync.add("lane", m)), STATE_QOS)
-        node.create_subscription(Tracking, "/sim/tracking",
-                                 lambda m: self._done(self.sync.add("tracking", m)), STATE_QOS)
-        node.create_subscription(Traffic, "/sim/traffic",
-                                 lambda m: self.traffic.setdefault((m.trial, m.step), m),
-                                 STATE_QOS)
+        node.create_subscription(
+            LaneGeometry,
+            "/lane/geometry",
+            lambda m: self._done(self.sync.add("lane", m)),
+            STATE_QOS,
+        )
+        node.create_subscription(
+            Tracking, "/sim/tracking", lambda m: self._done(self.sync.add("tracking", m)), STATE_QOS
+        )
+        node.create_subscription(
+            Traffic,
+            "/sim/traffic",
+            lambda m: self.traffic.setdefault((m.trial, m.step), m),
+            STATE_QOS,
+        )
         node.create_subscription(TrialResult, "/sim/trial_result", self.results.append, STATE_QOS)
         self._cmd = VehicleCommand  # fmt: skip
 
@@ -113,8 +121,14 @@ def test_tracking_and_traffic_topics_equal_a_headless_run(make_node, spin_until,
     listener = TrafficListener(make_node("traffic_listener"))
     sim = make_node(HighwaySimNode, parameter_overrides=sim_params(scenario, max_trials=2))
     assert sim.sim.config.track == "oval" and sim.pub_traffic is not None
-    done = lambda: (len(listener.results) == 2 and len(listener.observations) >= 62  # noqa: E731
-                    and len(listener.traffic) >= 62)
+
+    def done() -> bool:
+        return (
+            len(listener.results) == 2
+            and len(listener.observations) >= 62
+            and len(listener.traffic) >= 62
+        )
+
     assert spin_until(done, 20.0), (len(listener.results), len(listener.observations))
     expected, core = headless(scenario, 2)
     assert listener.observations == expected  # every float identical, tracking included
@@ -147,9 +161,7 @@ def test_pd_tracking_node_drives_a_scenario_without_collision(make_node, spin_un
     assert sim.sim.tracking_stats.min_gap > 2.0
 
 
-def test_ibrl_node_learns_acceleration_and_rejects_non_finite_gaps(
-    make_node, spin_until, scenario
-):
+def test_ibrl_node_learns_acceleration_and_rejects_non_finite_gaps(make_node, spin_until, scenario):
     from rclpy.parameter import Parameter
 
     from ibrl_controller.controller_node import IBRLControllerNode
@@ -157,8 +169,9 @@ def test_ibrl_node_learns_acceleration_and_rejects_non_finite_gaps(
 
     params = {"features": ["gap_error", "relative_speed"], "steering": "handcoded",
               "throttle": "learned", "acceleration_range": 6.0}  # fmt: skip
-    ctrl = make_node(IBRLControllerNode,
-                     parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+    ctrl = make_node(
+        IBRLControllerNode, parameter_overrides=[Parameter(k, value=v) for k, v in params.items()]
+    )
     assert ctrl.core.learner.action_dim == 1 and ctrl.tracking
     results = []
     make_node("results").create_subscription(TrialResult, "/sim/trial_result", results.append,

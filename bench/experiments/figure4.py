@@ -507,8 +507,12 @@ def plot(results: list[dict], args, path: Path) -> None:
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("--seeds", type=int, default=3, help="number of seeds")
-    p.add_argument("--first-seed", type=int, default=0,
-                   help="seeds first..first+n-1 (held-out seeds: a range no setting was chosen on)")
+    p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="seeds first..first+n-1 (held-out seeds: a range no setting was chosen on)",
+    )
     p.add_argument("--trials", type=int, default=120, help="training trials per seed")
     p.add_argument("--trial-time", type=float, default=60.0, help="[s] per trial")
     p.add_argument("--tracks", nargs="+", default=list(TRACKS))
@@ -590,8 +594,11 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     # the longest runs (planning) first, so the last ones to finish are short
     order = sorted(args.learners, key=lambda n: n == "model_free")
-    runs = [runner.Run(f"{name}-seed{s}", run_one, (name, s, args), args.checkpoint_every,
-                       SELECTORS) for name in [*order, "handcoded"] for s in seed_range(args)]
+    runs = [
+        runner.Run(f"{name}-seed{s}", run_one, (name, s, args), args.checkpoint_every, SELECTORS)
+        for name in [*order, "handcoded"]
+        for s in seed_range(args)
+    ]
     with runner.session(opts):
         sweep = runner.run_sweep("figure4", runs, out / f"{args.stem}_runs", opts)
     results = sweep.values

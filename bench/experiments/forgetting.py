@@ -259,8 +259,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--fifo-buffer", type=int, default=None, help="default: --phase-a")
     p.add_argument("--trial-time", type=float, default=60.0)
     runner.add_arguments(p)
-    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
-                   help="an IBRL run saves its state every N training trials (0: never)")
+    p.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=10,
+        metavar="N",
+        help="an IBRL run saves its state every N training trials (0: never)",
+    )
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     p.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
@@ -311,8 +316,9 @@ def main(argv=None) -> int:
     seeds = dict(ibrl=args.seeds, ibrl_ps=args.seeds, sac=args.sac_seeds,
                  sac_fifo=args.fifo_seeds)  # fmt: skip
     first = args.first_seed
-    every = dict.fromkeys(seeds, 0) | dict(ibrl=args.checkpoint_every,
-                                           ibrl_ps=args.checkpoint_every)  # SB3: none yet
+    every = dict.fromkeys(seeds, 0) | dict(
+        ibrl=args.checkpoint_every, ibrl_ps=args.checkpoint_every
+    )  # SB3: none yet
     selectors = frozenset({"learners", "seeds", "first_seed", "sac_seeds", "fifo_seeds"})
     runs = [runner.Run(f"{n}-seed{s}", run_one, (n, s, args), every[n], selectors)
             for n in args.learners for s in range(first, first + seeds[n])]  # fmt: skip

@@ -187,11 +187,20 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--planner-config", default=str(ROOT / "config" / "planner.yaml"))
     ap.add_argument("-P", "--planner-param", action="append", default=[], help="planner NAME=VALUE")
     runner.add_arguments(ap)
-    ap.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
-                    help="save each run's state every N training trials (0: never)")
+    ap.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=10,
+        metavar="N",
+        help="save each run's state every N training trials (0: never)",
+    )
     ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "lane_planning.json"))
-    ap.add_argument("--table", metavar="JSON", nargs="+",
-                    help="only print the table of saved runs (one row group per file)")
+    ap.add_argument(
+        "--table",
+        metavar="JSON",
+        nargs="+",
+        help="only print the table of saved runs (one row group per file)",
+    )
     return ap.parse_args(argv)
 
 
@@ -213,9 +222,12 @@ def main(argv=None) -> int:
         sweep = runner.run_sweep("lane_planning", runs, out.with_name(f"{out.stem}_runs"), opts)
     for r in sweep.values:
         g = [e["reward"] for e in r["eval"]]
-        print(f"seed {r['seed']} backups {r['backups']}: greedy {np.mean(g):.4f}, "
-              f"off-road training trials {sum(t['off_road'] for t in r['trials'])}, "
-              f"CPU {r['train_cpu']:.0f} s", flush=True)
+        print(
+            f"seed {r['seed']} backups {r['backups']}: greedy {np.mean(g):.4f}, "
+            f"off-road training trials {sum(t['off_road'] for t in r['trials'])}, "
+            f"CPU {r['train_cpu']:.0f} s",
+            flush=True,
+        )
     meta = {k: v for k, v in vars(args).items() if k != "table"}
     out.write_text(json.dumps({"args": meta, "runs": sweep.values}))
     print(summarise(sweep.values))

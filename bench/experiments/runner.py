@@ -106,8 +106,11 @@ def add_arguments(parser: argparse.ArgumentParser, workers: int | None = None) -
     parser.add_argument("--address", metavar="HOST:PORT",
                         help="join the Ray cluster whose head listens there (`ray start --head` "
                         "prints it); default: a Ray instance inside this script")  # fmt: skip
-    parser.add_argument("--fresh", action="store_true",
-                        help="discard the saved results of finished runs and run them all")
+    parser.add_argument(
+        "--fresh",
+        action="store_true",
+        help="discard the saved results of finished runs and run them all",
+    )
 
 
 def options(args: argparse.Namespace) -> SweepOptions:

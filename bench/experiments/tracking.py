@@ -267,10 +267,19 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--eval-trials", type=int, default=2, help="greedy trials per scenario")
     ap.add_argument("--trial-time", type=float, default=0.0, help="[s] 0: the scenario's own")
     runner.add_arguments(ap)
-    ap.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
-                    help="save each run's state every N training trials (0: never)")
-    ap.add_argument("--planner-updates", type=int, default=5,
-                    help="value-propagation updates per control step (config/planner.yaml: 5)")
+    ap.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=10,
+        metavar="N",
+        help="save each run's state every N training trials (0: never)",
+    )
+    ap.add_argument(
+        "--planner-updates",
+        type=int,
+        default=5,
+        help="value-propagation updates per control step (config/planner.yaml: 5)",
+    )
     ap.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
     ap.add_argument("-p", "--param", action="append", default=[], help="controller NAME=VALUE")
     ap.add_argument("--smoke", action="store_true", help="1 seed, 6 short trials (CI)")

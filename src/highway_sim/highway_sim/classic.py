@@ -138,9 +138,7 @@ class StanleyController:
         y_f, psi_e, kappa = self.front_axle_errors(obs)
         v = max(obs.speed, 0.0)
         steering = (
-            -psi_e
-            - math.atan(g.k * y_f / (g.k_soft + v))
-            + g.k_yaw * (v * kappa - obs.yaw_rate)
+            -psi_e - math.atan(g.k * y_f / (g.k_soft + v)) + g.k_yaw * (v * kappa - obs.yaw_rate)
         )
         return steering, g.k_speed * (obs.target_speed - obs.speed)
 

@@ -58,8 +58,9 @@ class SimConfig:
     )
     # traffic (docs/traffic.md): opt-in; '' = lane following alone, as in Section 3
     scenario: str = param(
-        "", "traffic scenario for vehicle tracking: a config/scenarios name or a .yaml path "
-        "(its track, speed and max_trial_time replace those above); '' = no traffic"
+        "",
+        "traffic scenario for vehicle tracking: a config/scenarios name or a .yaml path "
+        "(its track, speed and max_trial_time replace those above); '' = no traffic",
     )
 
     def __post_init__(self) -> None:

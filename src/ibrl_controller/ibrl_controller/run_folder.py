@@ -1,12 +1,12 @@
 """A run folder: everything needed to understand and repeat a run.
 
-    runs/<name>/
-      config.json        the resolved controller, learner and simulator configuration, the command
-      versions.json      Python, numpy, scipy, this project's git commit
-      trials.csv         one row per trial (summary + instances + wall time)
-      summary.json       totals and the last trials' mean reward
-      learning_curve.png reward per trial against trials
-      learner.npz        the final learner checkpoint
+runs/<name>/
+  config.json        the resolved controller, learner and simulator configuration, the command
+  versions.json      Python, numpy, scipy, this project's git commit
+  trials.csv         one row per trial (summary + instances + wall time)
+  summary.json       totals and the last trials' mean reward
+  learning_curve.png reward per trial against trials
+  learner.npz        the final learner checkpoint
 """
 
 from __future__ import annotations

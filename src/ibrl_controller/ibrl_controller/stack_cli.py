@@ -105,9 +105,13 @@ def _add_run_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--runs-dir", default="runs", help="run folders are made here")
     p.add_argument("--name", default="", help="run folder suffix (default: the verb)")
-    p.add_argument("--planner", default="", metavar="STRATEGY",
-                   choices=["", "none", "dyna", "forward", "backward", "prioritized_sweeping"],
-                   help="plan with this strategy in the controller's spare time (Section 2)")
+    p.add_argument(
+        "--planner",
+        default="",
+        metavar="STRATEGY",
+        choices=["", "none", "dyna", "forward", "backward", "prioritized_sweeping"],
+        help="plan with this strategy in the controller's spare time (Section 2)",
+    )
     p.add_argument("--planner-config", default=str(DEFAULT_PLANNER_CONFIG))
     p.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                    help="override a controller parameter, e.g. -p learner.gamma=0.95")  # fmt: skip
@@ -237,8 +241,9 @@ def finish_run(run_dir: Path, rows: list[dict], sim_config, tracks, speeds,
 
     reference = handcoded_reference(sim_config, tracks, speeds)
     run_folder.write_trials(run_dir, rows)
-    summary = run_folder.write_summary(run_dir, rows,
-                                       {"handcoded_mean_reward": reference, **(extra or {})})
+    summary = run_folder.write_summary(
+        run_dir, rows, {"handcoded_mean_reward": reference, **(extra or {})}
+    )
     run_folder.plot_learning_curve(
         run_dir / "learning_curve.png", rows, reference,
         title=f"{'/'.join(tracks)} at {'/'.join(f'{v:g}' for v in speeds)} m/s, "

@@ -129,8 +129,10 @@ def evaluate(gains: TrackingPDGains, scenarios: Sequence[str], seeds: Sequence[i
 def main(argv: Sequence[str] | None = None) -> int:
     from highway_sim.tune import hill_climb
 
-    ap = argparse.ArgumentParser(prog="python -m highway_sim.traffic.baseline",
-                                 description="Tune the tracking PD gains by hill climbing.")
+    ap = argparse.ArgumentParser(
+        prog="python -m highway_sim.traffic.baseline",
+        description="Tune the tracking PD gains by hill climbing.",
+    )
     ap.add_argument("--scenario", nargs="+", default=["steady", "sinusoidal", "braking"])
     ap.add_argument("--seeds", type=int, default=3, help="trials per scenario")
     ap.add_argument("--rounds", type=int, default=15)

@@ -176,8 +176,10 @@ def _check_layout(sc: Scenario, where: str) -> None:
                                  f"{sc.length:g} m)")  # fmt: skip
     for i, v in enumerate(sc.vehicles):
         if v.lane == sc.ego_lane and 0.0 < v.offset < sc.lead_offset:
-            raise ValueError(f"{where}: traffic[{i}] is between the controlled vehicle and the "
-                             "lead (the lead must be the first vehicle ahead in its lane)")
+            raise ValueError(
+                f"{where}: traffic[{i}] is between the controlled vehicle and the "
+                "lead (the lead must be the first vehicle ahead in its lane)"
+            )
     if track.closed and sc.lead_offset >= track.length / 2:
         raise ValueError(f"{where}.lead.gap: {sc.lead_gap} m is more than half the track")
 

@@ -351,8 +351,12 @@ class IBRLLearner:
         for k, v in state["stats"].items():
             setattr(self.stats, k, v)
         x = state["prev_x"]
-        self._prev = None if x is None else _Previous(
-            np.asarray(x), state["prev_table"], np.zeros(0, np.int64), np.zeros(0), -1
+        self._prev = (
+            None
+            if x is None
+            else _Previous(
+                np.asarray(x), state["prev_table"], np.zeros(0, np.int64), np.zeros(0), -1
+            )
         )
         a = state["prev_action"]
         self._prev_action = None if a is None else np.asarray(a)

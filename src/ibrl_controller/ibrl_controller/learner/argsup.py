@@ -508,7 +508,18 @@ def _argsup_kernel(
                         n_sub += (lo[c] <= a_hi) & (hi[c] >= a_lo)
                 if n_sub > k and m[0, 0] > 0.0:
                     n_sub, ub = _prune_k(
-                        sub, n_sub, a_lo, a_hi, rel_a, b2, vert, m[0, 0], k, tau2, tmp, dmin,
+                        sub,
+                        n_sub,
+                        a_lo,
+                        a_hi,
+                        rel_a,
+                        b2,
+                        vert,
+                        m[0, 0],
+                        k,
+                        tau2,
+                        tmp,
+                        dmin,
                         heap,
                     )
             else:

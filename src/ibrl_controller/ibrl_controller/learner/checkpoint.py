@@ -168,12 +168,14 @@ def load_learner(path: str | Path, new_learner: NewLearner):
         if relevance:  # (absent from checkpoints written before relevance.py)
             agent.relevance.load_state_dict(relevance)
         q.load_counters_state(meta["q"])
-        agent.load_state_dict({
-            **ag,
-            "prev_x": arrays["agent/prev_x"] if ag["has_prev"] else None,
-            "prev_action": arrays["agent/prev_action"] if ag["has_prev_action"] else None,
-            **{n: arrays[f"agent/{n}"] for n in ("trace_ids", "trace_w", "trace_birth")},
-        })
+        agent.load_state_dict(
+            {
+                **ag,
+                "prev_x": arrays["agent/prev_x"] if ag["has_prev"] else None,
+                "prev_action": arrays["agent/prev_action"] if ag["has_prev_action"] else None,
+                **{n: arrays[f"agent/{n}"] for n in ("trace_ids", "trace_w", "trace_birth")},
+            }
+        )
         q.check_consistency()
     except CheckpointError:
         raise

@@ -577,7 +577,6 @@ def _value_kernel(ids, d2, qtab, code, q0, w0):
     return weighted_value(qtab, code, ids, d2, w0, q0)
 
 
-
 @njit
 def _td_update_kernel(ids, d2, qtab, visits, last_used, table, target, alpha, w0, prior_q,
                       vexp, afloor, stamp, x, xs, scale, want_gram):  # fmt: skip

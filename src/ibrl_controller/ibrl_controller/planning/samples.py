@@ -36,6 +36,9 @@ class TransitionSamples:
     def draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, float, bool]:
         """One stored transition, uniformly: (x, s', r, terminal)."""
         i = int(rng.integers(len(self)))
-        return self.x[i].copy(), self.next_state[i].copy(), float(self.reward[i]), bool(
-            self.terminal[i]
+        return (
+            self.x[i].copy(),
+            self.next_state[i].copy(),
+            float(self.reward[i]),
+            bool(self.terminal[i]),
         )
