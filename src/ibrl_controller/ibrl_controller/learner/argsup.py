@@ -108,14 +108,14 @@ class BeamSearch:
     def state_part(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(zs, la): z(s, a) = zs + la @ unit(a) for this state."""
         co, ds = self.coords, self.cfg.state_dim
-        u_s = (state - co.scaler.offset[:ds]) / co.scaler.scale[:ds]
+        u_s = co.scaler.transform_states(state)
         la, z_centre = self._action_part()
         return co.metric.L[:, :ds] @ u_s + z_centre, la
 
     def state_part_batch(self, states: np.ndarray) -> np.ndarray:
         """state_part's zs for rows of states (m, state_dim) -> (m, dim)."""
         co, ds = self.coords, self.cfg.state_dim
-        u_s = (states - co.scaler.offset[:ds]) / co.scaler.scale[:ds]
+        u_s = co.scaler.transform_states(states)
         _, z_centre = self._action_part()
         return u_s @ co.metric.L[:, :ds].T + z_centre
 

@@ -160,6 +160,12 @@ class LearnerConfig:
         "auto", "auto | ranges | running | none", choices=("auto", "ranges", "running", "none")
     )
     scaling_warmup: int = param(500, "running: samples before the scale is frozen", ge=1)
+    state_warp: str = param(
+        "none",
+        "none | signed_sqrt: scaled state coordinates u -> sign(u) sqrt(|u|) before the kernel "
+        "(a kernel width is finer near the centre, coarser far out; needs sigma_mode off)",
+        choices=("none", "signed_sqrt"),
+    )
 
     # --- argsup by beam search (Section 1.2) ---
     screen_points: int = param(
@@ -209,6 +215,12 @@ class LearnerConfig:
             ("sigma_step", log_ok, "linear with sigma_mode full (log needs diagonal or off)"),
             ("sigma_min_eig", self.sigma_min_eig < self.sigma_max_eig, "< sigma_max_eig"),
             ("candidate_cap", self.candidate_cap >= self.k_neighbours, ">= k_neighbours"),
+            # the learned Sigma's gradient is taken in linearly scaled units
+            (
+                "state_warp",
+                self.state_warp == "none" or self.sigma_mode == "off",
+                "none unless sigma_mode is off",
+            ),
         )
         for name, holds, what in rules:
             if not holds:

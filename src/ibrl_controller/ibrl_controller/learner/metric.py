@@ -30,9 +30,11 @@ class InputScaler:
         action_high: np.ndarray,
         mode: str,
         warmup: int,
+        warp: str = "none",
     ) -> None:
         ds, da = _dim(state_low, state_high), len(action_low)
         self.state_dim, self.action_dim = ds, da
+        self.warp = warp  # none | signed_sqrt (state part only: the argsup needs actions linear)
         finite = (
             state_low is not None
             and state_high is not None
@@ -77,7 +79,23 @@ class InputScaler:
         return True
 
     def transform(self, x: np.ndarray) -> np.ndarray:
-        return (x - self.offset) / self.scale
+        """Scaled coordinates u of inputs x = [s, a] (rows or one vector)."""
+        u = (x - self.offset) / self.scale
+        if self.warp == "none":
+            return u
+        u[..., : self.state_dim] = self._warp(u[..., : self.state_dim])
+        return u
+
+    def transform_states(self, states: np.ndarray) -> np.ndarray:
+        """The state part of `transform` for states alone (rows or one vector)."""
+        ds = self.state_dim
+        u = (states - self.offset[:ds]) / self.scale[:ds]
+        return u if self.warp == "none" else self._warp(u)
+
+    @staticmethod
+    def _warp(u: np.ndarray) -> np.ndarray:
+        """sign(u) sqrt(|u|): equal kernel widths in u are finer in x near 0, coarser far out."""
+        return np.sign(u) * np.sqrt(np.abs(u))
 
     def state_dict(self) -> dict:
         return {k: getattr(self, k) for k in ("offset", "scale", "count", "mean", "m2", "frozen")}

@@ -130,7 +130,13 @@ class QFunction:
         # the coordinates (scale, L, index) are shared with the components and changed in place
         self.coords = Coordinates(
             InputScaler(
-                s_lo, s_hi, self.action_low, self.action_high, cfg.scaling, cfg.scaling_warmup
+                s_lo,
+                s_hi,
+                self.action_low,
+                self.action_high,
+                cfg.scaling,
+                cfg.scaling_warmup,
+                cfg.state_warp,
             ),
             Metric(self.dim, cfg, self.action_dim),
             make_index(self.memory, cfg.neighbour_search, cfg.rebuild_every, cfg.leafsize),
