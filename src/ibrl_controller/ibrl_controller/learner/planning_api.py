@@ -17,7 +17,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ._jit import njit
-from .kernel import table_value
+from .kernel import table_value, weighted_mean
 from .q_function import ABSURD, return_range
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "njit",
     "return_range",
     "table_value",
+    "weighted_mean",
 ]
 
 

@@ -42,7 +42,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ibrl_controller.learner.planning_api import PlanningLearner, njit, table_value
+from ibrl_controller.learner.planning_api import (
+    PlanningLearner,
+    njit,
+    table_value,
+    weighted_mean,
+)
 
 from .propagation import target_bounds
 
@@ -113,8 +118,7 @@ def _deltas_kernel(rows, reward, term, nb_ids, nb_w, nb_birth, qtab, t, code, al
             if n == 0 and (require_support or tot <= 0.0):
                 out[r] = np.nan
                 continue
-            v = q0 if tot <= 0.0 else (acc + w0 * q0) / tot
-            target += gamma * v
+            target += gamma * weighted_mean(acc, tot, w0, q0)  # the learner's regression
         target = min(max(target, lo), hi)
         out[r] = target - qtab[t, i]
     return out
