@@ -35,7 +35,7 @@ ibrl_controller_node:
     learner.bandwidth: 0.1         # narrower kernel than the learner default 0.15 (resolution near the centre)
     # --- the safety supervisor (ibrl_controller.supervisor.SupervisorConfig), off by default ---
     supervisor.enabled: false      # true: a time-to-edge rule hands imminent departures to the fallback
-    supervisor.fallback: "handcoded"  # handcoded | stanley
+    supervisor.fallback: "handcoded"  # a lane keeper plugin: handcoded | stanley | pure_pursuit | lqr
     supervisor.horizon: 1.0        # [s] intervene when the edge is predicted within this time
     supervisor.release_horizon: 2.0  # [s] hand back once no departure is predicted within this
     supervisor.edge_margin: 0.5    # [m] the edge is this far inside the road's half-width

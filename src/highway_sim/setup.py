@@ -22,5 +22,12 @@ setup(
             "handcoded_controller_node = highway_sim.handcoded_node:main",
             "tracking_controller_node = highway_sim.traffic.tracking_node:main",
         ],
+        # reference controllers the IBRL controller composes by name (ibrl_controller.lane_keepers)
+        "ibrl_controller.lane_keepers": [
+            "handcoded = highway_sim.handcoded:HandcodedController",
+            "stanley = highway_sim.classic:StanleyController",
+            "pure_pursuit = highway_sim.classic:PurePursuitController",
+            "lqr = highway_sim.classic:LQRController",
+        ],
     },
 )

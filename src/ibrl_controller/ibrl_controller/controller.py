@@ -19,10 +19,11 @@ Unit of the learned steering action (`steering_action`):
                generalise across speeds (domain knowledge: the kinematic bicycle model).
 Throttle (`throttle`): held by a P speed controller (the paper's lane-following learner
 controls only the steering), or learned as a second action dimension.
-Steering (`steering`): learned (above), or held by the hand-coded lane keeper
-(highway_sim.handcoded) so that only the acceleration is learned: the vehicle-tracking task
-of docs/traffic.md (steering handcoded + throttle learned: a 1-D action, the acceleration;
-both learned: the 2-D action [steering, acceleration] with the learner's 2-D beam search).
+Steering (`steering`): learned (above), or held by the hand-coded lane keeper (the
+`handcoded` plugin of lane_keepers) so that only the acceleration is learned: the
+vehicle-tracking task of docs/traffic.md (steering handcoded + throttle learned: a 1-D
+action, the acceleration; both learned: the 2-D action [steering, acceleration] with the
+learner's 2-D beam search).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from highway_sim.validation import param, refuse_unknown, validate
+from ibrl_controller import lane_keepers
 from ibrl_controller.features import FeatureMap
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.config import ConfigError
@@ -137,10 +139,8 @@ class ControllerCore:
         self.supervisor = SafetySupervisor(sup) if wanted else None
         self.last_decision: Decision | None = None  # the supervisor's, this step
         self.lane_keeper = None
-        if config.steering == "handcoded":
-            from highway_sim.handcoded import HandcodedController
-
-            self.lane_keeper = HandcodedController()  # tuned gains of the obs' dynamics
+        if config.steering == "handcoded":  # tuned gains of the observation's dynamics
+            self.lane_keeper = lane_keepers.load("handcoded", "steering")
 
     def action_box(self) -> tuple[np.ndarray, np.ndarray]:
         cfg = self.cfg

@@ -4,14 +4,15 @@ learns (no ROS import).
 Each control step it predicts the time until the car reaches the edge of the road from the
 lane-frame lateral rate (a time-to-edge rule: dy/dt = v sin(e) + v_lat cos(e), held constant)
 and, when that time is shorter than `horizon`, hands the step to a fallback controller (the
-hand-coded lane keeper or Stanley). It hands control back once no departure is predicted
-within `release_horizon` (> horizon, so it does not toggle every step). The controller still
-lets the learner learn from the fallback's steps (off-policy: the executed action is stored,
-the target bootstraps on the greedy action) and, when `intervention_penalty` < 0, from the
-take-over itself (the penalty is added to the reward of the step that led to it, the
-intervention being the signal, as a safety driver's is in Kendall et al. 2018).
-With `demonstration_trials` N > 0 the fallback drives the first N trials whole and the
-learner learns from them off-policy (learning from demonstration, Smart & Kaelbling 2000).
+hand-coded lane keeper or Stanley, a plugin loaded by name: lane_keepers). It hands control
+back once no departure is predicted within `release_horizon` (> horizon, so it does not
+toggle every step). The controller still lets the learner learn from the fallback's steps
+(off-policy: the executed action is stored, the target bootstraps on the greedy action) and,
+when `intervention_penalty` < 0, from the take-over itself (the penalty is added to the
+reward of the step that led to it, the intervention being the signal, as a safety driver's
+is in Kendall et al. 2018). With `demonstration_trials` N > 0 the fallback drives the first
+N trials whole and the learner learns from them off-policy (learning from demonstration,
+Smart & Kaelbling 2000).
 """
 
 from __future__ import annotations
@@ -21,9 +22,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from highway_sim.validation import param, refuse_unknown, validate
+from ibrl_controller import lane_keepers
 from ibrl_controller.features import lane_lateral_rate
-
-FALLBACKS = ("handcoded", "stanley")
 
 
 @dataclass
@@ -33,8 +33,8 @@ class SupervisorConfig:
     enabled: bool = param(False, "a safety driver for learning: off unless asked for")
     fallback: str = param(
         "handcoded",
-        "handcoded | stanley: who drives when the supervisor intervenes",
-        choices=FALLBACKS,
+        "who drives when the supervisor intervenes: a lane keeper plugin (handcoded, stanley,"
+        " pure_pursuit, lqr)",
     )
     horizon: float = param(1.0, "[s] intervene when the edge is predicted within this time", gt=0.0)
     release_horizon: float = param(
@@ -55,6 +55,7 @@ class SupervisorConfig:
         validate(self, "supervisor.{name}={value!r}: must be {rule}")
         if self.release_horizon < self.horizon:
             raise ValueError("supervisor: need 0 < horizon <= release_horizon")
+        lane_keepers.check_name(self.fallback, "supervisor.fallback")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SupervisorConfig:
@@ -83,25 +84,12 @@ def time_to_edge(y: float, rate: float, edge: float) -> float:
     return math.inf
 
 
-def make_fallback(name: str):
-    """The fallback controller by name (anything with command(obs) -> (steering, accel))."""
-    if name == "handcoded":
-        from highway_sim.handcoded import HandcodedController
-
-        return HandcodedController()
-    if name == "stanley":
-        from highway_sim.classic import StanleyController
-
-        return StanleyController()
-    raise ValueError(f"supervisor.fallback={name!r}: must be one of {FALLBACKS}")
-
-
 class SafetySupervisor:
     """Decides per step whether the fallback drives; counts interventions per trial."""
 
     def __init__(self, config: SupervisorConfig):
         self.cfg = config
-        self.fallback = make_fallback(config.fallback)
+        self.fallback = lane_keepers.load(config.fallback, "supervisor.fallback")
         self.trials_begun = 0
         self.active = False
         self.trial_interventions = 0  # take-overs in this trial
