@@ -539,9 +539,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         help="planner override (PlannerConfig field), for the planning learners",
     )
     runner.add_arguments(p)
-    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
-                   help="save each run's state every N training trials, to continue it after "
-                   "a kill (0: never)")  # fmt: skip
+    runner.add_checkpoint_argument(p)
     p.add_argument("--out-dir", default=str(ROOT / "docs" / "img"))
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")
     p.add_argument("--replot", metavar="JSON", help="only redraw the plot from a saved run")

@@ -259,13 +259,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--fifo-buffer", type=int, default=None, help="default: --phase-a")
     p.add_argument("--trial-time", type=float, default=60.0)
     runner.add_arguments(p)
-    p.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=10,
-        metavar="N",
-        help="an IBRL run saves its state every N training trials (0: never)",
-    )
+    runner.add_checkpoint_argument(p, "an IBRL run")
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     p.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")

@@ -187,13 +187,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--planner-config", default=str(ROOT / "config" / "planner.yaml"))
     ap.add_argument("-P", "--planner-param", action="append", default=[], help="planner NAME=VALUE")
     runner.add_arguments(ap)
-    ap.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=10,
-        metavar="N",
-        help="save each run's state every N training trials (0: never)",
-    )
+    runner.add_checkpoint_argument(ap)
     ap.add_argument("--out", default=str(ROOT / "docs" / "img" / "lane_planning.json"))
     ap.add_argument(
         "--table",

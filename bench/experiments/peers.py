@@ -725,13 +725,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--schedule", action="store_true",
         help="train and evaluate on Figure 4's 9 track/speed cells instead of --task",
     )  # fmt: skip
-    g.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=10,
-        metavar="N",
-        help="an IBRL run saves its state every N training trials (0: never)",
-    )
+    runner.add_checkpoint_argument(g, "an IBRL run")
     g.add_argument("--config", default=str(f4.ROOT / "config" / "ibrl_controller.yaml"))
     g.add_argument("-p", "--param", action="append", default=[], help="IBRL override NAME=VALUE")
     g.add_argument("--sb3-space", choices=("gym", "controller"), default="gym",

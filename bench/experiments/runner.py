@@ -113,6 +113,14 @@ def add_arguments(parser: argparse.ArgumentParser, workers: int | None = None) -
     )
 
 
+def add_checkpoint_argument(parser, what: str = "each run", default: int = 10) -> None:
+    """--checkpoint-every N: `what` saves its state every N training trials (0: never), so a
+    killed sweep continues where it stopped."""
+    parser.add_argument("--checkpoint-every", type=int, default=default, metavar="N",
+                        help=f"{what} saves its state every N training trials, to continue it "
+                        "after a kill (0: never)")  # fmt: skip
+
+
 def options(args: argparse.Namespace) -> SweepOptions:
     if args.workers < 1:
         raise SweepError(f"--workers must be >= 1, got {args.workers}")

@@ -252,9 +252,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("-P", "--planner-param", action="append", default=[], metavar="NAME=VALUE",
                    help="planner override (PlannerConfig field)")  # fmt: skip
     runner.add_arguments(p)
-    p.add_argument("--checkpoint-every", type=int, default=10, metavar="N",
-                   help="save each run's state every N training trials, to continue it after "
-                   "a kill (0: never)")  # fmt: skip
+    runner.add_checkpoint_argument(p)
     p.add_argument("--out-dir", default=str(f4.ROOT / "docs" / "img"))
     p.add_argument("--stem", default="table1_complex", help="output file name (no suffix)")
     p.add_argument("--smoke", action="store_true", help="tiny run (< 1 min): pipeline check")

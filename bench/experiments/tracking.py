@@ -267,13 +267,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--eval-trials", type=int, default=2, help="greedy trials per scenario")
     ap.add_argument("--trial-time", type=float, default=0.0, help="[s] 0: the scenario's own")
     runner.add_arguments(ap)
-    ap.add_argument(
-        "--checkpoint-every",
-        type=int,
-        default=10,
-        metavar="N",
-        help="save each run's state every N training trials (0: never)",
-    )
+    runner.add_checkpoint_argument(ap)
     ap.add_argument(
         "--planner-updates",
         type=int,
