@@ -255,8 +255,10 @@ def clear(folder: Path) -> None:
 # ---- Ray -----------------------------------------------------------------------------------
 def worker_env() -> dict:
     """Ray's runtime_env for every worker: our import path first (not the venv's installed
-    copy of the packages), and one BLAS/OpenMP thread per run (one run per CPU)."""
-    path = [str(p) for p in WORKER_PATH]
+    copy of the packages), then the driver's own, where the installed packages' metadata
+    lives (their entry points: the lane keeper plugins); one BLAS/OpenMP thread per run."""
+    inherited = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    path = [str(p) for p in WORKER_PATH] + inherited
     threads = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     return {"env_vars": {"PYTHONPATH": os.pathsep.join(path), **threads}}
 

@@ -35,7 +35,7 @@ def check_name(name: str, what: str) -> None:
     """Raise a one-line ValueError unless `name` is an installed lane keeper."""
     names = available()
     if name not in names:
-        offered = ", ".join(names) or f"none: no installed package offers group {GROUP}"
+        offered = ", ".join(names) or f"none offer {GROUP}; scripts/setup.sh installs them"
         raise ValueError(f"{what}={name!r}: not an installed lane keeper (installed: {offered})")
 
 
