@@ -36,3 +36,5 @@ ibrl_controller_node:
     learner.bandwidth: 0.05        # 5 % of each nominal range: 10 cm, 5 mrad of heading, 2.5 mrad of steering
     learner.prior_q: -10.0         # pessimistic Q0 (the off-road reward): unvisited actions are not tried greedily
     learner.reward_max: 0.0        # every lane-following reward is <= 0: no stored value above 0
+    learner.sigma_mode: "diagonal" # Sigma learned per dimension (the paper's Section 1.4)
+    learner.state_warp: "none"     # the kernel sees the scaled state as it is

@@ -4,7 +4,8 @@
 # (controller.py). In these units the simple car's lateral motion is the same at every speed,
 # so one learner serves every speed (docs/results.md, "The lane_rate representation"). Domain
 # knowledge: the kinematic bicycle model (the action's conversion) and the curvature
-# feed-forward. Everything else is config/ibrl_lane.yaml's (a test keeps the two in step).
+# feed-forward; that the states that matter lie near the set point (the state warp).
+# Everything else is config/ibrl_lane.yaml's (a test keeps the two in step).
 # Every parameter, with unit and default: docs/parameters.md.
 ibrl_controller_node:
   ros__parameters:
@@ -39,3 +40,5 @@ ibrl_controller_node:
     learner.bandwidth: 0.05        # 5 % of each nominal range: 10 cm, 5 mrad of heading, 2.5 mrad of steering
     learner.prior_q: -10.0         # pessimistic Q0 (the off-road reward): unvisited actions are not tried greedily
     learner.reward_max: 0.0        # every lane-following reward is <= 0: no stored value above 0
+    learner.sigma_mode: "off"      # a fixed metric: the state warp below needs it
+    learner.state_warp: "signed_sqrt"  # u -> sign(u) sqrt(|u|) on the scaled state: one kernel width is 5 mm of y near the centre, 14 cm at 1 m (10 cm everywhere unwarped)

@@ -26,7 +26,8 @@ def _params(name: str) -> dict:
 @pytest.mark.parametrize(
     ("lane", "rate", "differ"),
     [("ibrl_lane.yaml", "ibrl_lane_rate.yaml",
-      {"features", "steering_action", "lateral_acceleration_range"}),
+      {"features", "steering_action", "lateral_acceleration_range", "learner.sigma_mode",
+       "learner.state_warp"}),
      ("planner.yaml", "planner_lane_rate.yaml", {"features", "structure"})],
 )  # fmt: skip
 def test_the_lane_rate_files_differ_from_the_lane_files_only_in_the_representation(

@@ -12,17 +12,19 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TRIALS, TRIAL_TIME = 27, 30.0  # three schedule cycles of 30 s trials; ~15 s CPU here
+TRIALS, TRIAL_TIME = 45, 30.0  # five schedule cycles of 30 s trials; ~25 s CPU here
 EVAL_CELLS = (("figure_eight", 15.0), ("oval", 25.0), ("winding", 35.0))
-# measured for seed 0 with this code: greedy 0.166 / 0.043 / 0.108 per 30 s trial on the three
-# cells, all completed, 13 s training CPU (hand-coded 0.023 / 0.013 / 0.011; the untuned PD of
-# evaluation.control_laws on the same state and action 0.25 / 0.44 / 1.67; a trial that leaves
-# the road costs at least 10). The threshold leaves a factor 2 of margin over the worst cell.
-MAX_COST = 0.35  # per 30 s evaluation trial, every cell
+# measured with this code (the config's signed-sqrt state warp): greedy 0.029 / 0.027 / 0.034
+# per 30 s trial on the three cells for seed 0 and 0.037 / 0.039 / 0.036 for seed 1, all
+# completed (hand-coded 0.023 / 0.013 / 0.011; the untuned PD of evaluation.control_laws on the
+# same state and action 0.25 / 0.44 / 1.67; after 27 trials seed 0 was still at 0.36 / 0.16 /
+# 0.10; a trial that leaves the road costs at least 10). The threshold leaves a factor 2.5 of
+# margin over the worst cell.
+MAX_COST = 0.1  # per 30 s evaluation trial, every cell
 
 
 @pytest.mark.slow
-def test_one_lane_rate_learner_drives_every_speed_after_three_schedule_cycles():
+def test_one_lane_rate_learner_drives_every_speed_after_five_schedule_cycles():
     from highway_sim.schedule import TrialSchedule
     from highway_sim.simulator import SimConfig, Simulator
     from ibrl_controller.controller import (
