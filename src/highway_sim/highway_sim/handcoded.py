@@ -47,6 +47,7 @@ class HandcodedGains:
 _COMPLEX_GAINS = HandcodedGains(
     k_lateral=0.02391, k_heading=0.3446, preview_time=0.4045, k_speed=1.0
 )
+_SIMPLE_GAINS = HandcodedGains()  # built once: a controller asks for its gains every step
 GAIN_KEYS = {"simple": "gains", "complex": "gains_complex"}  # sections of config/handcoded.yaml
 
 
@@ -54,7 +55,7 @@ def default_gains(dynamics: str = "simple") -> HandcodedGains:
     """The tuned gains for a dynamics model ('simple' or 'complex')."""
     if dynamics not in GAIN_KEYS:
         raise ValueError(f"unknown dynamics {dynamics!r}; valid names: {', '.join(GAIN_KEYS)}")
-    return HandcodedGains() if dynamics == "simple" else _COMPLEX_GAINS
+    return _SIMPLE_GAINS if dynamics == "simple" else _COMPLEX_GAINS
 
 
 def gains_from_params(params) -> HandcodedGains:
