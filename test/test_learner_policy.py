@@ -113,3 +113,23 @@ def test_benchmark_replays_take_the_same_actions():
     assert times.shape == (2, 40) and np.array_equal(step_min, times.min(axis=0))
     assert ag.q.size_bound.merges > 0 and rebuilds > 0  # the bound and the index at work
     assert "shared with replay 1" in bench.replay_agreement(times)
+
+
+def confounded(ridge):
+    """Q(s, a) = 6 s - (a - 0.3)^2 seen through instances whose actions fall as their state
+    rises (a policy that acts by state): nearby states' values swamp the action's effect."""
+    ag = make(bandwidth=0.1, local_linear_ridge=ridge)
+    rng = np.random.default_rng(3)
+    a = rng.uniform(-1, 1, 400)
+    s = -0.15 * a + rng.normal(0, 0.05, 400)
+    ag.q.add_instances(np.column_stack([s, a]), 6.0 * s - (a - 0.3) ** 2)
+    return ag
+
+
+def test_local_linear_argsup_undoes_a_slope_along_the_state():
+    states = np.linspace(-0.08, 0.08, 9)
+    plain, local = confounded(0.0), confounded(0.01)
+    a_plain = np.array([plain.q.search.argsup(np.array([s]))[0] for s in states])
+    a_local = np.array([local.q.search.argsup(np.array([s]))[0] for s in states])
+    assert np.all(np.abs(a_plain - 0.3) > 0.2)  # plain kernel regression: the state's bias
+    assert np.all(np.abs(a_local - 0.3) < 0.05)  # carried along the slope: the true argmax

@@ -25,7 +25,14 @@ from ._jit import njit
 from .coordinates import Coordinates
 from .instances import InstanceMemory
 from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
-from .kernel import kernel_weight, table_code, table_value, weighted_mean
+from .kernel import (
+    kernel_weight,
+    state_slope_shift,
+    state_slope_shift_reference,
+    table_code,
+    table_value,
+    weighted_mean,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +53,7 @@ class SearchSettings:
     beam_resolution: float
     tie_tolerance: float
     tie_preference: str
+    local_linear_ridge: float
 
     @property
     def action_dim(self) -> int:
@@ -189,6 +197,7 @@ class BeamSearch:
             cand.zs, mem.z, cand.ids, mem.q, table_code(table, mem.n_tables), cand.la, self.grid,
             pref, cfg.n_beams, cfg.beam_iters, cfg.beam_resolution, cfg.tie_tolerance,
             cfg.tau_k**2, cfg.k_neighbours, cfg.prior_weight, cfg.prior_q, self.h0, _FRACTIONS,
+            cfg.local_linear_ridge,
         )  # fmt: skip
         return self.from_unit(ua)
 
@@ -198,7 +207,12 @@ class BeamSearch:
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:
             return self.from_unit(pref)
-        ev = _BeamEvaluator(cand, mem.z[cand.ids], mem.values(cand.ids, table), cfg)
+        zc, values = mem.z[cand.ids], mem.values(cand.ids, table)
+        if cfg.local_linear_ridge > 0.0:  # kernel.py: values carried to the query state
+            values = values - state_slope_shift_reference(
+                cand.zs, zc, values, cand.la, cfg.local_linear_ridge
+            )
+        ev = _BeamEvaluator(cand, zc, values, cfg)
         grid = np.vstack([pref[None], self.grid])
         qg, gg = ev(grid)
         keep = np.concatenate([[0], 1 + np.argsort(-qg[1:], kind="stable")[: cfg.n_beams]])
@@ -357,7 +371,7 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
 @njit
 def _argsup_kernel(
     zs, z, ids, qtab, code, la, grid, pref, n_beams, beam_iters, resolution, tie_tol, tau2, k,
-    w0, q0, h0, fractions,
+    w0, q0, h0, fractions, ridge,
 ):  # fmt: skip
     """Beam-search argsup over one state's candidate matrix (BeamSearch.argsup_reference):
     screen pref + grid, refine the n_beams best by normalised-gradient line searches
@@ -368,7 +382,8 @@ def _argsup_kernel(
     Each batch of actions (the screened ones; one line search's trials) is evaluated in one
     pass over the candidates that can reach it: the d2 of every (action, candidate) pair
     within tau_k goes to the action's row of (sel, win), in ascending candidate order, then
-    _beam_q finishes each row (the k nearest, the weights, Q and dQ/da)."""
+    _beam_q finishes each row (the k nearest, the weights, Q and dQ/da). ridge > 0: the
+    values are first carried to the query state along their fitted slope (kernel.py)."""
     nc, dz = len(ids), len(zs)
     da = la.shape[1]
     rel = np.empty(dz)  # zs - z_c of the candidate at hand
@@ -387,6 +402,11 @@ def _argsup_kernel(
             for j in range(dz):
                 acc += rel[j] * la[j, i]
             b2[i, c] = 2.0 * acc
+    if ridge > 0.0:
+        shift = np.empty(nc)
+        state_slope_shift(zs, z, ids, vals, la, ridge, shift)
+        for c in range(nc):
+            vals[c] -= shift[c]
     m = la.T @ la
     ng = grid.shape[0] + 1
     nf = len(fractions)

@@ -186,6 +186,12 @@ class LearnerConfig:
         "... broken toward: centre (the zero action) | previous",
         choices=("centre", "previous"),
     )
+    local_linear_ridge: float = param(
+        0.0,
+        "argsup over values carried to the query state along a slope fitted per state "
+        "(locally linear in the state, kernel.py): the slope's ridge; 0: off",
+        ge=0.0,
+    )
     candidate_cap: int = param(
         1024, "most candidate instances for one state's beam search (>= k_neighbours)", ge=1
     )

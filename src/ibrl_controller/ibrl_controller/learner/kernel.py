@@ -146,3 +146,129 @@ def normalised_value(qtab, code, ids, p, p0, q0):
         if p[c] > 0.0:  # ids[c] >= 0
             q += p[c] * table_value(qtab, code, ids[c])
     return q + p0 * q0
+
+
+# ---------------------------------------------------------------- locally linear in the state
+# Kernel regression averages instances from nearby states, so where Q changes along the state
+# faster than across actions, the state the neighbours sit at decides the argsup, not the
+# action. The correction carries each candidate's value to the query state along a slope
+# fitted once per state (the local-linear estimator's bias correction, Fan & Gijbels 1996,
+# with the slope shared by every action of that state): with d_c = z_c - zs (zs the query
+# state at the centre action), alpha_c = M^-1 la^T d_c (M = la^T la) the candidate's action
+# coordinate and r_c = d_c - la alpha_c its offset from the state's action line,
+#
+#     min_{b, g, h} sum_c w_c (Q_c - b - g.r_c - h.alpha_c)^2 + ridge W (|g|^2 + |h|^2),
+#     w_c = exp(-|r_c|^2),  W = sum_c w_c,
+#
+# and the argsup regresses over Q_c - g.r_c. The action term h keeps a policy that acts
+# differently in different states from looking like a slope along the state.
+
+
+def _slope_design(d: np.ndarray, la: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(r, alpha, w) of the candidates' offsets d = z_c - zs (rows)."""
+    alpha = np.linalg.solve(la.T @ la, la.T @ d.T).T
+    r = d - alpha @ la.T
+    return r, alpha, np.exp(-np.einsum("cd,cd->c", r, r))
+
+
+def state_slope_shift_reference(
+    zs: np.ndarray, zc: np.ndarray, values: np.ndarray, la: np.ndarray, ridge: float
+) -> np.ndarray:
+    """g.r_c for candidates at z ``zc`` (rows) with ``values``: what the locally linear
+    correction subtracts (plain numpy; state_slope_shift is the compiled form)."""
+    r, alpha, w = _slope_design(zc - zs, la)
+    total = w.sum()
+    if total <= 0.0:
+        return np.zeros(len(values))
+    x = np.column_stack([np.ones(len(values)), r, alpha])
+    a = (x * w[:, None]).T @ x + ridge * total * np.diag(np.r_[0.0, np.ones(x.shape[1] - 1)])
+    beta = np.linalg.solve(a, (x * w[:, None]).T @ values)
+    return r @ beta[1 : 1 + r.shape[1]]
+
+
+@njit(inline=True)
+def _cholesky_solve(a, b):
+    """Solve a x = b for a symmetric positive definite ``a`` (small: the slope fit's normal
+    equations); overwrites ``a`` with its Cholesky factor and ``b`` with x."""
+    n = len(b)
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        a[j, j] = np.sqrt(s)
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for k in range(j):
+                s -= a[i, k] * a[j, k]
+            a[i, j] = s / a[j, j]
+    for i in range(n):  # L y = b
+        s = b[i]
+        for k in range(i):
+            s -= a[i, k] * b[k]
+        b[i] = s / a[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= a[k, i] * b[k]
+        b[i] = s / a[i, i]
+
+
+@njit
+def state_slope_shift(zs, z, ids, values, la, ridge, shift):
+    """state_slope_shift_reference, compiled: g.r_c into ``shift`` for the candidates in slots
+    ``ids`` (their z from the memory's z) with ``values``; zeros where no weight."""
+    nc, dz = len(ids), len(zs)
+    da = la.shape[1]
+    p = 1 + dz + da
+    m = la.T @ la
+    minv = np.empty((da, da))
+    for i in range(da):  # M^-1 column by column (M is da x da, SPD: la has full rank)
+        e = np.zeros(da)
+        e[i] = 1.0
+        mc = m.copy()
+        _cholesky_solve(mc, e)
+        minv[:, i] = e
+    r = np.empty((nc, dz))
+    row = np.empty(p)
+    lat = np.empty(da)
+    alpha = np.empty(da)
+    a = np.zeros((p, p))
+    b = np.zeros(p)
+    for c in range(nc):
+        for i in range(da):
+            acc = 0.0
+            for j in range(dz):
+                acc += la[j, i] * (z[ids[c], j] - zs[j])
+            lat[i] = acc
+        for i in range(da):
+            acc = 0.0
+            for j in range(da):
+                acc += minv[i, j] * lat[j]
+            alpha[i] = acc
+        d2 = 0.0
+        for j in range(dz):
+            acc = z[ids[c], j] - zs[j]
+            for i in range(da):
+                acc -= la[j, i] * alpha[i]
+            r[c, j] = acc
+            d2 += acc * acc
+        w = kernel_weight(d2)
+        row[0] = 1.0
+        row[1 : 1 + dz] = r[c]
+        row[1 + dz :] = alpha
+        for i in range(p):
+            b[i] += w * row[i] * values[c]
+            for j in range(p):
+                a[i, j] += w * row[i] * row[j]
+    total = a[0, 0]
+    if total <= 0.0:
+        shift[:nc] = 0.0
+        return
+    for i in range(1, p):
+        a[i, i] += ridge * total
+    _cholesky_solve(a, b)
+    for c in range(nc):
+        acc = 0.0
+        for j in range(dz):
+            acc += b[1 + j] * r[c, j]
+        shift[c] = acc
