@@ -61,8 +61,8 @@ class NaiveSearch(BeamSearch):
         ids = mem.alive_ids()  # every instance is a candidate
         return Candidates(zs, la, ids, True, mem.next_birth, self.coords.epoch)
 
-    def argsup(self, state, table=None, previous=None, cand=None) -> np.ndarray:
-        return self.argsup_reference(state, table, previous, cand)
+    def argsup(self, state, table=None, previous=None, cand=None, acting=False) -> np.ndarray:
+        return self.argsup_reference(state, table, previous, cand, acting)
 
 
 def make_naive(n: int, args) -> IBRLLearner:

@@ -217,7 +217,7 @@ class IBRLLearner:
         if explore and cfg.exploration_noise == "uniform":
             return self.rng.uniform(q.action_low, q.action_high), None
         cand = q.search.candidates(state)
-        action = q.search.argsup(state, table, self._prev_action, cand)
+        action = q.search.argsup(state, table, self._prev_action, cand, acting=True)
         if explore:
             half = 0.5 * (q.action_high - q.action_low)
             noise = self.rng.normal(0.0, cfg.exploration_sigma, q.action_dim) * half
@@ -281,14 +281,14 @@ class IBRLLearner:
             prev = check_array("previous_action", previous_action, (self.action_dim,))
         if not greedy and self.rng.random() < self.epsilon:
             return self._explore_action(state, prev)
-        return self.q.search.argsup(state, None, prev)
+        return self.q.search.argsup(state, None, prev, acting=True)
 
     def _explore_action(self, state, prev) -> np.ndarray:
         q = self.q
         if self.cfg.exploration_noise == "uniform":
             return self.rng.uniform(q.action_low, q.action_high)
         half = 0.5 * (q.action_high - q.action_low)
-        a = q.search.argsup(state, None, prev)
+        a = q.search.argsup(state, None, prev, acting=True)
         noise = self.rng.normal(0.0, self.cfg.exploration_sigma, q.action_dim) * half
         return np.clip(a + noise, q.action_low, q.action_high)
 

@@ -54,6 +54,7 @@ class SearchSettings:
     tie_tolerance: float
     tie_preference: str
     local_linear_ridge: float
+    local_linear_scope: str
 
     @property
     def action_dim(self) -> int:
@@ -180,8 +181,11 @@ class BeamSearch:
         table=None,
         previous: np.ndarray | None = None,
         cand: Candidates | None = None,
+        acting: bool = False,
     ) -> np.ndarray:
-        """Greedy action (raw units) for one state; ``table`` as in InstanceMemory.values.
+        """Greedy action (raw units) for one state; ``table`` as in InstanceMemory.values;
+        ``acting``: the action is driven (not a backup's max), where local_linear_scope
+        'acting' applies the locally linear correction.
 
         Stage 1 evaluates Q at a grid of actions spread over the box (one batched evaluation);
         the ``n_beams`` best of them, plus the preferred action, start parallel gradient
@@ -197,21 +201,27 @@ class BeamSearch:
             cand.zs, mem.z, cand.ids, mem.q, table_code(table, mem.n_tables), cand.la, self.grid,
             pref, cfg.n_beams, cfg.beam_iters, cfg.beam_resolution, cfg.tie_tolerance,
             cfg.tau_k**2, cfg.k_neighbours, cfg.prior_weight, cfg.prior_q, self.h0, _FRACTIONS,
-            cfg.local_linear_ridge,
+            self._ridge(acting),
         )  # fmt: skip
         return self.from_unit(ua)
 
-    def argsup_reference(self, state, table=None, previous=None, cand=None) -> np.ndarray:
+    def _ridge(self, acting: bool) -> float:
+        """The locally linear correction's ridge for this call (0: plain kernel regression)."""
+        cfg = self.cfg
+        return cfg.local_linear_ridge if acting or cfg.local_linear_scope == "everywhere" else 0.0
+
+    def argsup_reference(
+        self, state, table=None, previous=None, cand=None, acting=False
+    ) -> np.ndarray:
         """argsup in plain numpy (_BeamEvaluator): the reference the kernel is tested against."""
         cfg, mem = self.cfg, self.memory
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:
             return self.from_unit(pref)
         zc, values = mem.z[cand.ids], mem.values(cand.ids, table)
-        if cfg.local_linear_ridge > 0.0:  # kernel.py: values carried to the query state
-            values = values - state_slope_shift_reference(
-                cand.zs, zc, values, cand.la, cfg.local_linear_ridge
-            )
+        ridge = self._ridge(acting)
+        if ridge > 0.0:  # kernel.py: values carried to the query state
+            values = values - state_slope_shift_reference(cand.zs, zc, values, cand.la, ridge)
         ev = _BeamEvaluator(cand, zc, values, cfg)
         grid = np.vstack([pref[None], self.grid])
         qg, gg = ev(grid)

@@ -192,6 +192,12 @@ class LearnerConfig:
         "(locally linear in the state, kernel.py): the slope's ridge; 0: off",
         ge=0.0,
     )
+    local_linear_scope: str = param(
+        "everywhere",
+        "where that correction applies: everywhere (every argsup, backups' maxima included) | "
+        "acting (only the actions driven)",
+        choices=("everywhere", "acting"),
+    )
     candidate_cap: int = param(
         1024, "most candidate instances for one state's beam search (>= k_neighbours)", ge=1
     )
