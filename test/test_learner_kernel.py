@@ -5,7 +5,7 @@ import pytest
 
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.argsup import _BeamEvaluator
-from ibrl_controller.learner.kernel import grad_sigma, regress
+from ibrl_controller.learner.kernel import grad_sigma, local_linear, regress
 
 
 def make(cfg=None, state_dim=2, **kw):
@@ -169,3 +169,34 @@ def test_sigma_log_step_is_the_same_relative_change_at_every_bandwidth(step):
 def test_sigma_log_step_is_refused_with_a_full_sigma():
     with pytest.raises(ValueError, match="sigma_step"):
         LearnerConfig(sigma_step="log", sigma_mode="full")
+
+
+@pytest.mark.parametrize("actions", [1, 2])
+def test_local_linear_gradient_matches_finite_differences(actions):
+    rng = np.random.default_rng(5)
+    cfg = LearnerConfig(value_estimator="single", bandwidth=0.4, tau_k=3.0, k_neighbours=40)
+    lo, hi = [-1.0, -2.0][:actions], [1.0, 2.0][:actions]
+    ag = IBRLLearner(2, lo, hi, cfg, -np.ones(2), np.ones(2))
+    x = rng.uniform(-1, 1, (80, 2 + actions))
+    ag.q.add_instances(x, np.sin(3 * x[:, 2]) + x[:, 0] - x[:, 1] ** 2)
+    cand = ag.q.search.candidates(np.array([0.1, -0.2]))
+    ev = _BeamEvaluator(cand, ag.q.memory.z[cand.ids], ag.q.values_of(cand.ids), cfg, 0.05)
+    ua = rng.uniform(-0.8, 0.8, (3, actions))
+    _, g = ev(ua)
+    eps = 1e-6
+    fd = np.column_stack(
+        [(ev(ua + eps * e)[0] - ev(ua - eps * e)[0]) / (2 * eps) for e in np.eye(actions)]
+    )
+    assert np.allclose(g, fd, rtol=1e-5, atol=1e-7)
+
+
+def test_local_linear_is_exact_on_linear_data_and_kernel_regression_at_a_large_ridge():
+    rng = np.random.default_rng(6)
+    r = rng.normal(size=(30, 3))
+    w = np.exp(-rng.uniform(0, 3, (4, 30)))
+    values = 2.0 + r @ np.array([0.5, -1.0, 0.3])
+    q, coef = local_linear(w, values, r, 0.0, 0.0, 1e-12)
+    assert np.allclose(q, 2.0, atol=1e-8)  # the intercept at the query: no averaging bias
+    assert np.allclose(coef, 0.0, atol=1e-8)  # an exact fit: no residual to move
+    q_big, _ = local_linear(w, values, r, 0.5, -1.0, 1e9)
+    np.testing.assert_allclose(q_big, (w @ values - 0.5) / (w.sum(axis=1) + 0.5), rtol=1e-6)

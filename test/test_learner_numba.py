@@ -11,7 +11,6 @@ import pytest
 from ibrl_controller.learner import IBRLLearner, LearnerConfig
 from ibrl_controller.learner.argsup import _finish_at_kernel, _prune_k
 from ibrl_controller.learner.kdtree import KDTree, TreeBuild, kth_smallest, select
-from ibrl_controller.learner.kernel import state_slope_shift, state_slope_shift_reference
 from ibrl_controller.learner.neighbours import BUILD_SPREAD, _finish
 from ibrl_controller.learner.size_bound import _mark_dirty
 
@@ -53,20 +52,6 @@ def test_argsup_kernel_matches_numpy_reference(kw):
             qa, qr = ag.q.predict(np.array([[*s, *a], [*s, *r]]), table)
             assert qa == pytest.approx(qr, rel=1e-9, abs=1e-9)
     assert same >= 0.9 * 3 * n
-
-
-@pytest.mark.parametrize("dz,da", [(3, 1), (4, 2), (5, 1)])
-def test_state_slope_shift_matches_numpy_reference(dz, da):
-    rng = np.random.default_rng(dz * 10 + da)
-    la, zs = rng.normal(size=(dz, da)), rng.normal(size=dz)
-    z = rng.normal(size=(80, dz))
-    ids = rng.permutation(80)[:60]
-    values = rng.normal(size=60)
-    out = np.empty(60)
-    state_slope_shift(zs, z, ids, values, la, 0.1, out)
-    ref = state_slope_shift_reference(zs, z[ids], values, la, 0.1)
-    np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12)
-    assert np.abs(ref).max() > 0.01  # a slope was fitted: the comparison is not of zeros
 
 
 def test_argsup_kernel_matches_reference_on_crowded_candidates():

@@ -118,7 +118,7 @@ def test_benchmark_replays_take_the_same_actions():
 def confounded(ridge, scope="everywhere"):
     """Q(s, a) = 6 s - (a - 0.3)^2 seen through instances whose actions fall as their state
     rises (a policy that acts by state): nearby states' values swamp the action's effect."""
-    ag = make(bandwidth=0.1, local_linear_ridge=ridge, local_linear_scope=scope)
+    ag = make(bandwidth=0.1, k_neighbours=32, local_linear_ridge=ridge, local_linear_scope=scope)
     rng = np.random.default_rng(3)
     a = rng.uniform(-1, 1, 400)
     s = -0.15 * a + rng.normal(0, 0.05, 400)
@@ -128,16 +128,16 @@ def confounded(ridge, scope="everywhere"):
 
 def test_local_linear_argsup_undoes_a_slope_along_the_state():
     states = np.linspace(-0.08, 0.08, 9)
-    plain, local = confounded(0.0), confounded(0.01)
+    plain, local = confounded(0.0), confounded(0.001)
     a_plain = np.array([plain.q.search.argsup(np.array([s]))[0] for s in states])
     a_local = np.array([local.q.search.argsup(np.array([s]))[0] for s in states])
     assert np.all(np.abs(a_plain - 0.3) > 0.2)  # plain kernel regression: the state's bias
-    assert np.all(np.abs(a_local - 0.3) < 0.05)  # carried along the slope: the true argmax
+    assert np.all(np.abs(a_local - 0.3) < 0.06)  # a slope in every average: the true argmax
 
 
 def test_local_linear_scope_acting_corrects_only_the_driven_action():
-    plain, acting = confounded(0.0), confounded(0.01, "acting")
+    plain, acting = confounded(0.0), confounded(0.001, "acting")
     for s in (-0.05, 0.05):
         state = np.array([s])
         assert acting.q.search.argsup(state)[0] == plain.q.search.argsup(state)[0]  # backups
-        assert abs(acting.act(state)[0] - 0.3) < 0.05  # the driven action: corrected
+        assert abs(acting.act(state)[0] - 0.3) < 0.06  # the driven action: corrected

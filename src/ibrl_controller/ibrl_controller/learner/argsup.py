@@ -26,9 +26,11 @@ from .coordinates import Coordinates
 from .instances import InstanceMemory
 from .kdtree import heap_push, kth_smallest, sorted_out, sqdist
 from .kernel import (
+    action_line_offsets,
+    cholesky,
+    cholesky_solve,
     kernel_weight,
-    state_slope_shift,
-    state_slope_shift_reference,
+    local_linear,
     table_code,
     table_value,
     weighted_mean,
@@ -218,11 +220,9 @@ class BeamSearch:
         pref, cand = self._start(state, previous, cand)
         if len(cand.ids) == 0:
             return self.from_unit(pref)
-        zc, values = mem.z[cand.ids], mem.values(cand.ids, table)
-        ridge = self._ridge(acting)
-        if ridge > 0.0:  # kernel.py: values carried to the query state
-            values = values - state_slope_shift_reference(cand.zs, zc, values, cand.la, ridge)
-        ev = _BeamEvaluator(cand, zc, values, cfg)
+        ev = _BeamEvaluator(
+            cand, mem.z[cand.ids], mem.values(cand.ids, table), cfg, self._ridge(acting)
+        )
         grid = np.vstack([pref[None], self.grid])
         qg, gg = ev(grid)
         keep = np.concatenate([[0], 1 + np.argsort(-qg[1:], kind="stable")[: cfg.n_beams]])
@@ -262,9 +262,13 @@ class _BeamEvaluator:
 
         dQ/da = -2 [ sum_c p_c Q_c B_c - Q sum_c p_c B_c + (sum_c p_c Q_c - Q sum_c p_c) M a ]
 
-    so one (rows x C) @ (C x (2 + 2 da)) product gives Q and the gradient for every row."""
+    so one (rows x C) @ (C x (2 + 2 da)) product gives Q and the gradient for every row.
+    ridge > 0: the local-linear estimate instead (kernel.local_linear), with
+    dQ/da = -sum_c dQ/dw_c w_c (2 B_c + 2 M a)."""
 
-    def __init__(self, cand: Candidates, zc: np.ndarray, values: np.ndarray, cfg) -> None:
+    def __init__(
+        self, cand: Candidates, zc: np.ndarray, values: np.ndarray, cfg, ridge: float = 0.0
+    ) -> None:
         rel = cand.zs - zc  # zc: the candidates' z
         self.a = np.einsum("cd,cd->c", rel, rel)
         b = rel @ cand.la  # (C, da)
@@ -276,6 +280,8 @@ class _BeamEvaluator:
         self.basis = np.column_stack([np.ones(len(values)), values, b, values[:, None] * b])
         self.tau2, self.k = cfg.tau_k**2, cfg.k_neighbours
         self.w0, self.q0 = cfg.prior_weight, cfg.prior_q
+        self.ridge = ridge
+        self.r = action_line_offsets(cand.zs, zc, cand.la) if ridge > 0.0 else None
 
     def __call__(self, ua: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         da = self.da
@@ -297,6 +303,10 @@ class _BeamEvaluator:
         np.negative(d2, out=d2)
         np.exp(d2, out=d2)
         d2 *= within  # d2 now holds the weights w
+        if self.ridge > 0.0:
+            qv, coef = local_linear(d2, self.v, self.r, self.w0, self.q0, self.ridge)
+            cw = coef * d2
+            return qv, -(cw @ self.b2.T) - 2.0 * cw.sum(axis=1)[:, None] * uam
         s = d2 @ self.basis  # sum w, sum w Q, sum w B, sum w Q B
         total = s[:, 0] + self.w0
         empty = total <= 0.0  # no neighbour (and no prior weight): Q0, flat
@@ -378,6 +388,80 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
     return q
 
 
+@njit(inline=True)
+def _beam_q_local(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, rr, ridge, a, v):
+    """_beam_q with the local-linear estimate (kernel.py; _BeamEvaluator with a ridge): the
+    weighted normal equations over the k nearest, solved by Cholesky, then a second pass for
+    dQ/da = -sum_c dQ/dw_c w_c (2 B_c + 2 M a) (kernel.py's dQ/dw_c). rr: the candidates' offsets
+    from the action line; scratch a (p, p), v (3, p): beta, eta, x_c."""
+    da, p = b2.shape[0], a.shape[0]
+    cut = np.inf
+    if n_in > k:
+        cut = kth_smallest(sel, n_in, k - 1, tmp)
+    beta, eta, x = v[0], v[1], v[2]
+    a[:] = 0.0
+    beta[:] = 0.0
+    x[0] = 1.0
+    for t in range(n_in):
+        if sel[t] <= cut:
+            c = win[t]
+            w = kernel_weight(sel[t])
+            x[1:] = rr[c]
+            for i in range(p):
+                beta[i] += w * x[i] * vals[c]
+                for j in range(i + 1):
+                    a[i, j] += w * x[i] * x[j]
+    a[0, 0] += w0
+    beta[0] += w0 * q0
+    total = a[0, 0]
+    for i in range(da):
+        grad[i] = 0.0
+    if total <= 0.0:  # no neighbour (and no prior weight): Q0, flat
+        return q0
+    for i in range(1, p):
+        a[i, i] += ridge * total
+    cholesky(a)  # reads the lower triangle only
+    cholesky_solve(a, beta)
+    eta[:] = 0.0
+    eta[0] = 1.0
+    cholesky_solve(a, eta)
+    ridge_term = 0.0  # the ridge grows with W: dW/dw_c = 1
+    for j in range(1, p):
+        ridge_term += ridge * eta[j] * beta[j]
+    for t in range(n_in):
+        if sel[t] <= cut:
+            c = win[t]
+            lev, fit = eta[0], beta[0]
+            for j in range(1, p):
+                lev += eta[j] * rr[c, j - 1]
+                fit += beta[j] * rr[c, j - 1]
+            coef = kernel_weight(sel[t]) * (lev * (vals[c] - fit) - ridge_term)
+            for i in range(da):
+                grad[i] -= coef * (b2[i, c] + 2.0 * uam[i])
+    return beta[0]
+
+
+@njit
+def _line_offsets(zs, z, ids, la, m, b2):
+    """kernel.action_line_offsets for the candidate slots ``ids``: r_c = d_c - la alpha_c,
+    alpha_c = M^-1 la^T d_c, d_c = z_c - zs (la^T d_c = -b2[:, c] / 2)."""
+    nc, dz, da = len(ids), len(zs), la.shape[1]
+    f = m.copy()
+    cholesky(f)
+    alpha = np.empty(da)
+    rr = np.empty((nc, dz))
+    for c in range(nc):
+        for i in range(da):
+            alpha[i] = -0.5 * b2[i, c]
+        cholesky_solve(f, alpha)
+        for j in range(dz):
+            acc = z[ids[c], j] - zs[j]
+            for i in range(da):
+                acc -= la[j, i] * alpha[i]
+            rr[c, j] = acc
+    return rr
+
+
 @njit
 def _argsup_kernel(
     zs, z, ids, qtab, code, la, grid, pref, n_beams, beam_iters, resolution, tie_tol, tau2, k,
@@ -392,8 +476,8 @@ def _argsup_kernel(
     Each batch of actions (the screened ones; one line search's trials) is evaluated in one
     pass over the candidates that can reach it: the d2 of every (action, candidate) pair
     within tau_k goes to the action's row of (sel, win), in ascending candidate order, then
-    _beam_q finishes each row (the k nearest, the weights, Q and dQ/da). ridge > 0: the
-    values are first carried to the query state along their fitted slope (kernel.py)."""
+    _beam_q finishes each row (the k nearest, the weights, Q and dQ/da); ridge > 0:
+    _beam_q_local (the local-linear estimate, kernel.py)."""
     nc, dz = len(ids), len(zs)
     da = la.shape[1]
     rel = np.empty(dz)  # zs - z_c of the candidate at hand
@@ -412,12 +496,10 @@ def _argsup_kernel(
             for j in range(dz):
                 acc += rel[j] * la[j, i]
             b2[i, c] = 2.0 * acc
-    if ridge > 0.0:
-        shift = np.empty(nc)
-        state_slope_shift(zs, z, ids, vals, la, ridge, shift)
-        for c in range(nc):
-            vals[c] -= shift[c]
     m = la.T @ la
+    rr = _line_offsets(zs, z, ids, la, m, b2) if ridge > 0.0 else np.empty((0, dz))
+    ll_a = np.empty((dz + 1, dz + 1))  # local-linear scratch: normal equations, beta, eta, x
+    ll_v = np.empty((3, dz + 1))
     ng = grid.shape[0] + 1
     nf = len(fractions)
     rows = max(ng, nf)
@@ -495,7 +577,13 @@ def _argsup_kernel(
             for r in range(ng):
                 _keep(r, c, pts, rel_a, b2, quads, tau2, np.inf, sel, win, n_in)
     for r in range(ng):
-        qg[r] = _beam_q(n_in[r], sel[r], win[r], b2, vals, k, w0, q0, tmp, uams[r], gg[r], sums)
+        if ridge > 0.0:
+            qg[r] = _beam_q_local(
+                n_in[r], sel[r], win[r], b2, vals, k, w0, q0, tmp, uams[r], gg[r], rr, ridge,
+                ll_a, ll_v,
+            )  # fmt: skip
+        else:
+            qg[r] = _beam_q(n_in[r], sel[r], win[r], b2, vals, k, w0, q0, tmp, uams[r], gg[r], sums)
     order = np.argsort(-qg[1:], kind="mergesort")[:n_beams]  # stable, as the reference
     nb = len(order) + 1
     ua = np.empty((nb, da))
@@ -575,9 +663,15 @@ def _argsup_kernel(
             best_q = -np.inf
             best_f = 0
             for f in range(nf):
-                qt = _beam_q(
-                    n_in[f], sel[f], win[f], b2, vals, k, w0, q0, tmp, uams[f], gt[f], sums
-                )
+                if ridge > 0.0:
+                    qt = _beam_q_local(
+                        n_in[f], sel[f], win[f], b2, vals, k, w0, q0, tmp, uams[f], gt[f], rr,
+                        ridge, ll_a, ll_v,
+                    )  # fmt: skip
+                else:
+                    qt = _beam_q(
+                        n_in[f], sel[f], win[f], b2, vals, k, w0, q0, tmp, uams[f], gt[f], sums
+                    )
                 if qt > best_q or f == 0:  # first maximum, as argmax
                     best_q, best_f = qt, f
             if best_q > qv[b] + tie_tol:  # flat: stay (ties, mode 1)

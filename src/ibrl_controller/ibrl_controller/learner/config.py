@@ -188,8 +188,8 @@ class LearnerConfig:
     )
     local_linear_ridge: float = param(
         0.0,
-        "argsup over values carried to the query state along a slope fitted per state "
-        "(locally linear in the state, kernel.py): the slope's ridge; 0: off",
+        "the argsup's Q locally linear in the state (a slope fitted in every kernel average, "
+        "kernel.py): the slope's ridge, relative to the total weight; 0: off (kernel regression)",
         ge=0.0,
     )
     local_linear_scope: str = param(

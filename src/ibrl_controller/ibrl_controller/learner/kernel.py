@@ -150,47 +150,53 @@ def normalised_value(qtab, code, ids, p, p0, q0):
 
 # ---------------------------------------------------------------- locally linear in the state
 # Kernel regression averages instances from nearby states, so where Q changes along the state
-# faster than across actions, the state the neighbours sit at decides the argsup, not the
-# action. The correction carries each candidate's value to the query state along a slope
-# fitted once per state (the local-linear estimator's bias correction, Fan & Gijbels 1996,
-# with the slope shared by every action of that state): with d_c = z_c - zs (zs the query
-# state at the centre action), alpha_c = M^-1 la^T d_c (M = la^T la) the candidate's action
-# coordinate and r_c = d_c - la alpha_c its offset from the state's action line,
+# as fast as across actions, the states the neighbours sit at decide the argsup, not the
+# actions. The local-linear estimator (Fan & Gijbels 1996) fits a slope along the state in
+# every average instead: with r_c the offset of instance c from the query's action line
+# (r_c = d_c - la M^-1 la^T d_c, d_c = z_c - zs, M = la^T la: the state part of z_c - z(s, a)
+# for every a), x_c = (1, r_c) and the kernel weights w_c of the query (s, a),
 #
-#     min_{b, g, h} sum_c w_c (Q_c - b - g.r_c - h.alpha_c)^2 + ridge W (|g|^2 + |h|^2),
-#     w_c = exp(-|r_c|^2),  W = sum_c w_c,
+#     min_{b, g} sum_c w_c (Q_c - b - g.r_c)^2 + w0 (Q0 - b)^2 + ridge W |g|^2,  W = w0 + sum w_c
 #
-# and the argsup regresses over Q_c - g.r_c. The action term h keeps a policy that acts
-# differently in different states from looking like a slope along the state.
+# and Q(s, a) = b (plain kernel regression: ridge -> inf). With A = sum_c w_c x_c x_c^T (+ the
+# prior in A_00, ridge W on the slope block), beta = (b, g) and eta = A^-1 e_0,
+# dQ/dw_c = (eta.x_c)(Q_c - x_c.beta) - ridge eta_g.g (the ridge grows with W), which gives
+# dQ/da through dw_c/da = -w_c dd2_c/da.
 
 
-def _slope_design(d: np.ndarray, la: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(r, alpha, w) of the candidates' offsets d = z_c - zs (rows)."""
-    alpha = np.linalg.solve(la.T @ la, la.T @ d.T).T
-    r = d - alpha @ la.T
-    return r, alpha, np.exp(-np.einsum("cd,cd->c", r, r))
+def action_line_offsets(zs: np.ndarray, zc: np.ndarray, la: np.ndarray) -> np.ndarray:
+    """r_c (rows of zc): each instance's offset from the line {z(s, a)} through zs."""
+    d = zc - zs
+    return d - np.linalg.solve(la.T @ la, la.T @ d.T).T @ la.T
 
 
-def state_slope_shift_reference(
-    zs: np.ndarray, zc: np.ndarray, values: np.ndarray, la: np.ndarray, ridge: float
-) -> np.ndarray:
-    """g.r_c for candidates at z ``zc`` (rows) with ``values``: what the locally linear
-    correction subtracts (plain numpy; state_slope_shift is the compiled form)."""
-    r, alpha, w = _slope_design(zc - zs, la)
-    total = w.sum()
-    if total <= 0.0:
-        return np.zeros(len(values))
-    x = np.column_stack([np.ones(len(values)), r, alpha])
-    a = (x * w[:, None]).T @ x + ridge * total * np.diag(np.r_[0.0, np.ones(x.shape[1] - 1)])
-    beta = np.linalg.solve(a, (x * w[:, None]).T @ values)
-    return r @ beta[1 : 1 + r.shape[1]]
+def local_linear(
+    w: np.ndarray, values: np.ndarray, r: np.ndarray, w0: float, q0: float, ridge: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Local-linear Q (rows,) and dQ/dw_c (rows, C) for rows of kernel weights ``w`` over
+    instances with ``values`` at offsets ``r`` (C, dz); Q0 and zero where no weight."""
+    x = np.column_stack([np.ones(len(values)), r])
+    p = x.shape[1]
+    a = np.einsum("nc,ci,cj->nij", w, x, x)
+    a[:, 0, 0] += w0
+    total = a[:, 0, 0].copy()
+    empty = total <= 0.0
+    a[empty] = np.eye(p)
+    a[:, np.arange(1, p), np.arange(1, p)] += ridge * total[:, None]
+    rhs = w @ (x * values[:, None])
+    rhs[:, 0] += w0 * q0
+    beta = np.linalg.solve(a, rhs[..., None])[..., 0]
+    eta = np.linalg.solve(a, np.broadcast_to(np.eye(p)[0], (len(w), p))[..., None])[..., 0]
+    ridge_term = ridge * np.einsum("ni,ni->n", eta[:, 1:], beta[:, 1:])  # dW/dw_c = 1
+    coef = (eta @ x.T) * (values[None, :] - beta @ x.T) - ridge_term[:, None]
+    q = np.where(empty, q0, beta[:, 0])
+    return q, np.where(empty[:, None], 0.0, coef)
 
 
 @njit(inline=True)
-def _cholesky_solve(a, b):
-    """Solve a x = b for a symmetric positive definite ``a`` (small: the slope fit's normal
-    equations); overwrites ``a`` with its Cholesky factor and ``b`` with x."""
-    n = len(b)
+def cholesky(a):
+    """In place: the lower Cholesky factor of a small symmetric positive definite ``a``."""
+    n = a.shape[0]
     for j in range(n):
         s = a[j, j]
         for k in range(j):
@@ -201,74 +207,19 @@ def _cholesky_solve(a, b):
             for k in range(j):
                 s -= a[i, k] * a[j, k]
             a[i, j] = s / a[j, j]
-    for i in range(n):  # L y = b
+
+
+@njit(inline=True)
+def cholesky_solve(f, b):
+    """In place: b <- A^-1 b from A's lower Cholesky factor ``f`` (cholesky)."""
+    n = len(b)
+    for i in range(n):
         s = b[i]
         for k in range(i):
-            s -= a[i, k] * b[k]
-        b[i] = s / a[i, i]
-    for i in range(n - 1, -1, -1):  # L^T x = y
+            s -= f[i, k] * b[k]
+        b[i] = s / f[i, i]
+    for i in range(n - 1, -1, -1):
         s = b[i]
         for k in range(i + 1, n):
-            s -= a[k, i] * b[k]
-        b[i] = s / a[i, i]
-
-
-@njit
-def state_slope_shift(zs, z, ids, values, la, ridge, shift):
-    """state_slope_shift_reference, compiled: g.r_c into ``shift`` for the candidates in slots
-    ``ids`` (their z from the memory's z) with ``values``; zeros where no weight."""
-    nc, dz = len(ids), len(zs)
-    da = la.shape[1]
-    p = 1 + dz + da
-    m = la.T @ la
-    minv = np.empty((da, da))
-    for i in range(da):  # M^-1 column by column (M is da x da, SPD: la has full rank)
-        e = np.zeros(da)
-        e[i] = 1.0
-        mc = m.copy()
-        _cholesky_solve(mc, e)
-        minv[:, i] = e
-    r = np.empty((nc, dz))
-    row = np.empty(p)
-    lat = np.empty(da)
-    alpha = np.empty(da)
-    a = np.zeros((p, p))
-    b = np.zeros(p)
-    for c in range(nc):
-        for i in range(da):
-            acc = 0.0
-            for j in range(dz):
-                acc += la[j, i] * (z[ids[c], j] - zs[j])
-            lat[i] = acc
-        for i in range(da):
-            acc = 0.0
-            for j in range(da):
-                acc += minv[i, j] * lat[j]
-            alpha[i] = acc
-        d2 = 0.0
-        for j in range(dz):
-            acc = z[ids[c], j] - zs[j]
-            for i in range(da):
-                acc -= la[j, i] * alpha[i]
-            r[c, j] = acc
-            d2 += acc * acc
-        w = kernel_weight(d2)
-        row[0] = 1.0
-        row[1 : 1 + dz] = r[c]
-        row[1 + dz :] = alpha
-        for i in range(p):
-            b[i] += w * row[i] * values[c]
-            for j in range(p):
-                a[i, j] += w * row[i] * row[j]
-    total = a[0, 0]
-    if total <= 0.0:
-        shift[:nc] = 0.0
-        return
-    for i in range(1, p):
-        a[i, i] += ridge * total
-    _cholesky_solve(a, b)
-    for c in range(nc):
-        acc = 0.0
-        for j in range(dz):
-            acc += b[1 + j] * r[c, j]
-        shift[c] = acc
+            s -= f[k, i] * b[k]
+        b[i] = s / f[i, i]
