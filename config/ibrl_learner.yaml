@@ -66,6 +66,7 @@ relevance_warmup: 500  # ... first estimated after this many transitions ...
 relevance_every: 250  # ... then every this many (relevance.py)
 scaling: "auto"  # auto | ranges | running | none
 scaling_warmup: 500  # running: samples before the scale is frozen
+state_warp: "none"  # none | signed_sqrt (scaled state u -> sign(u) sqrt(|u|); needs sigma_mode off)
 
 # argsup by beam search (Section 1.2)
 screen_points: 33  # actions screened on a grid (per dimension for 1-D; total for 2-D)
@@ -75,6 +76,8 @@ beam_resolution: 0.005  # finest step, fraction of the action half-range
 tie_tolerance: 1.0e-09  # Q values within this are ties ...
 tie_preference: "centre"  # ... broken toward: centre (the zero action) | previous
 candidate_cap: 1024  # most candidate instances for one state's beam search
+local_linear_ridge: 0.0  # the argsup's Q locally linear in the state: the slope's ridge (0: off)
+local_linear_scope: "everywhere"  # ... in every argsup | acting (only the actions driven)
 
 # kd-tree (Section 1.4, Moore 1991)
 neighbour_search: "kdtree"  # kdtree | brute (reference / baseline)
