@@ -388,7 +388,7 @@ def _beam_q(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, sums):
     return q
 
 
-@njit(inline=True)
+@njit  # not inlined: the default (ridge 0) path keeps the kernel's code as it was
 def _beam_q_local(n_in, sel, win, b2, vals, k, w0, q0, tmp, uam, grad, rr, ridge, a, v):
     """_beam_q with the local-linear estimate (kernel.py; _BeamEvaluator with a ridge): the
     weighted normal equations over the k nearest, solved by Cholesky, then a second pass for
@@ -497,9 +497,10 @@ def _argsup_kernel(
                 acc += rel[j] * la[j, i]
             b2[i, c] = 2.0 * acc
     m = la.T @ la
+    p_ll = dz + 1 if ridge > 0.0 else 0  # local-linear scratch (none when off)
     rr = _line_offsets(zs, z, ids, la, m, b2) if ridge > 0.0 else np.empty((0, dz))
-    ll_a = np.empty((dz + 1, dz + 1))  # local-linear scratch: normal equations, beta, eta, x
-    ll_v = np.empty((3, dz + 1))
+    ll_a = np.empty((p_ll, p_ll))  # normal equations
+    ll_v = np.empty((3, p_ll))  # beta, eta, x
     ng = grid.shape[0] + 1
     nf = len(fractions)
     rows = max(ng, nf)
