@@ -50,6 +50,26 @@ def test_a_bad_parameter_is_one_line_and_status_2(capsys):
     assert capsys.readouterr().err == "probe_node: parameter 'gain' must be > 0, got 0.0\n"
 
 
+def test_a_node_whose_constructor_raised_is_destroyed_before_the_exit(capsys):
+    from std_msgs.msg import String
+
+    destroyed = []  # whether the context was still valid at each destroy_node
+
+    class Picky(Node):
+        def __init__(self, context):
+            super().__init__("picky", context=context)
+            self.create_publisher(String, "out", 1)
+            raise ValueError("parameter 'gain' must be > 0, got 0.0")
+
+        def destroy_node(self):
+            destroyed.append(self.context.ok())
+            super().destroy_node()
+
+    assert _main(lambda _args, context: Picky(context), None) == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert destroyed[:1] == [True]  # destroyed in order while the context is valid
+
+
 def test_bad_ros_arguments_are_one_line_and_status_2(capsys, tmp_path):
     argv = ["probe_node", "--ros-args", "--params-file", str(tmp_path / "missing.yaml")]
     assert node_main("probe_node", "a probe", lambda *_: [], argv) == 2

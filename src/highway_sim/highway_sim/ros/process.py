@@ -123,6 +123,21 @@ class RosProcess:
                 signal.signal(sig, handler)
 
 
+def destroy_half_built(exc: BaseException) -> None:
+    """Destroy the nodes whose constructor raised ``exc`` (found in its traceback), entities
+    before the node handle, while the context is valid: left to the reference count, such a
+    node is freed in no particular order while the DDS threads still run, which can crash the
+    process after its one-line error."""
+    tb = exc.__traceback__
+    while tb is not None:
+        frame = tb.tb_frame
+        node = frame.f_locals.get("self")
+        if frame.f_code.co_name == "__init__" and isinstance(node, Node):
+            with contextlib.suppress(Exception):  # half-built: some handles may not exist
+                node.destroy_node()
+        tb = tb.tb_next
+
+
 def node_main(
     prog: str,
     description: str,
@@ -165,6 +180,7 @@ def node_main(
         pass
     except BAD_INPUT as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
+        destroy_half_built(exc)
         return 2
     finally:
         if on_exit is not None and nodes:
