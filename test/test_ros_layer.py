@@ -50,24 +50,32 @@ def test_a_bad_parameter_is_one_line_and_status_2(capsys):
     assert capsys.readouterr().err == "probe_node: parameter 'gain' must be > 0, got 0.0\n"
 
 
-def test_a_node_whose_constructor_raised_is_destroyed_before_the_exit(capsys):
+def test_a_node_whose_constructor_raised_is_destroyed_before_the_exit(capsys, monkeypatch):
     from std_msgs.msg import String
 
     destroyed = []  # whether the context was still valid at each destroy_node
+    base_destroy = Node.destroy_node
+
+    def recording_destroy(node):
+        destroyed.append(node.context.ok())
+        base_destroy(node)
+
+    monkeypatch.setattr(Node, "destroy_node", recording_destroy)
 
     class Picky(Node):
         def __init__(self, context):
             super().__init__("picky", context=context)
             self.create_publisher(String, "out", 1)
             raise ValueError("parameter 'gain' must be > 0, got 0.0")
+            self.helper = object()  # never reached
 
-        def destroy_node(self):
-            destroyed.append(self.context.ok())
+        def destroy_node(self):  # a complete node's teardown: needs what __init__ sets
+            del self.helper
             super().destroy_node()
 
     assert _main(lambda _args, context: Picky(context), None) == 2
-    assert capsys.readouterr().err.count("\n") == 1
-    assert destroyed[:1] == [True]  # destroyed in order while the context is valid
+    assert capsys.readouterr().err.count("\n") == 1  # the message only: no traceback
+    assert destroyed == [True]  # destroyed once, in order, while the context is valid
 
 
 def test_bad_ros_arguments_are_one_line_and_status_2(capsys, tmp_path):

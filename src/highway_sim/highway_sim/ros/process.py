@@ -127,14 +127,16 @@ def destroy_half_built(exc: BaseException) -> None:
     """Destroy the nodes whose constructor raised ``exc`` (found in its traceback), entities
     before the node handle, while the context is valid: left to the reference count, such a
     node is freed in no particular order while the DDS threads still run, which can crash the
-    process after its one-line error."""
-    tb = exc.__traceback__
+    process after its one-line error. The base class's destroy_node: a subclass's own
+    teardown may read attributes its constructor never set."""
+    tb, seen = exc.__traceback__, set()
     while tb is not None:
         frame = tb.tb_frame
         node = frame.f_locals.get("self")
-        if frame.f_code.co_name == "__init__" and isinstance(node, Node):
+        if frame.f_code.co_name == "__init__" and isinstance(node, Node) and id(node) not in seen:
+            seen.add(id(node))
             with contextlib.suppress(Exception):  # half-built: some handles may not exist
-                node.destroy_node()
+                Node.destroy_node(node)
         tb = tb.tb_next
 
 
