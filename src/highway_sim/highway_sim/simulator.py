@@ -258,7 +258,7 @@ class Simulator:
             raise RuntimeError("Simulator.step: no running trial; call reset()")
         steering, acceleration, clamped = self.clamp(float(steering), float(acceleration))
         cfg, tr = self.config, self.track
-        self.task.before_dynamics(cfg.dt, self._s, self._obs.speed)  # the state's speed, kept
+        self.task.before_dynamics(cfg.dt, self._s, self._obs.speed)  # observed: no state rebuilt
         self.dynamics.step(steering, acceleration, cfg.dt)
         st = self.dynamics.state
         proj = tr.project(st.x, st.y, s_hint=self._s, heading=st.heading)
