@@ -35,6 +35,9 @@ planner_node:
     alpha_scale: 0.5          # planning step size = alpha_scale * alpha(t) ...
     alpha_max: 0.5            # ... at most this
     require_support: true     # skip simulated pairs whose s' has no instance within tau_k
+    # beside each new real instance, instances at this many actions per action dimension across
+    # the range, valued by the model (planning/action_fan.py; 0: off, the paper's planner)
+    action_fan: 0
     # The DBN (Section 2): each next-state node (primed) and the reward, with its parents.
     # Terms: x, sq(x), abs(x), x*y over state features and actions (steering = the learned
     # action: the correction around the curvature feed-forward, or the road-wheel angle);

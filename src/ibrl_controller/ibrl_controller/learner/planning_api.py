@@ -4,8 +4,9 @@ The planner (`ibrl_controller.planning`) imports nothing else of the learner: th
 name every attribute and method it uses, so the seam is visible to readers, type checkers and
 import tools (test/test_planning_api.py checks both the imports and that IBRLLearner and
 QFunction provide every member). Reading is of the instance memory and the argsup search;
-writing is only through `QFunction.update` (one TD-style backup, Eq. 2) and
-`QFunction.apply_value_deltas` (batched sweeps), which keep the learner's bookkeeping
+writing is only through `QFunction.update` (one TD-style backup, Eq. 2),
+`QFunction.apply_value_deltas` (batched sweeps) and `QFunction.add_instances` (the action
+fan's model-valued instances), which keep the learner's bookkeeping
 (value bounds, averaging scores, versions, listeners) in one place.
 """
 
@@ -44,6 +45,7 @@ class PlanningQConfig(Protocol):
     tau_k: float
     prior_weight: float
     prior_q: float
+    tau_d: float  # the density bound the action fan keeps too
 
 
 @runtime_checkable
@@ -105,6 +107,10 @@ class PlanningQ(Protocol):
     structure_version: int  # bumped on every add / remove / re-index
 
     def to_z(self, x: np.ndarray) -> np.ndarray: ...
+    def neighbours(self, x) -> tuple[np.ndarray, np.ndarray]: ...
+    def greedy(self, states, table=None, previous_actions=None) -> tuple[np.ndarray, ...]: ...
+    def value_bounds(self) -> tuple[float, float]: ...
+    def add_instances(self, x, values, visits=None, stamp=None, enforce=True) -> np.ndarray: ...
     def values_of(self, ids: np.ndarray, table=None) -> np.ndarray: ...
     def value_at(self, ids: np.ndarray, d2: np.ndarray, table=None) -> float: ...
     def subscribe(self, listener: Callable) -> None: ...

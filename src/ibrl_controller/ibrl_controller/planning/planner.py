@@ -22,6 +22,7 @@ import numpy as np
 from highway_sim.validation import param, refuse_unknown, validate
 
 from ..learner.planning_api import ABSURD, PlanningLearner
+from .action_fan import ActionFan
 from .budget import BUDGET_MODES, Budget, BudgetConfig
 from .dbn import DBNModel
 from .kernel_sweep import OUTCOMES, KernelSweep
@@ -122,6 +123,9 @@ class PlannerConfig:
     )
     alpha_max: float = param(0.5, "... at most this", gt=0.0, le=1.0)
     require_support: bool = param(True, "skip pairs whose predicted s' has no instance near it")
+    action_fan: int = param(
+        0, "model-valued instances per action dimension beside each new real one (0: off)", ge=0
+    )
     structure: tuple[str, ...] = param(LANE_STRUCTURE, "DBN parents (dbn.py syntax)")
     terminal: str = param(
         "abs(lateral_offset) > 2.0", "predicted-terminal predicate on s' ('' none)"
@@ -138,6 +142,8 @@ class PlannerConfig:
             raise ValueError(f"outcomes={self.outcomes!r}: only dyna and batched prioritized "
                              f"sweeping use it (strategy {self.strategy!r}, backup "
                              f"{self.backup!r})")  # fmt: skip
+        if self.action_fan == 1:
+            raise ValueError("action_fan=1: 0 (off) or >= 2 (a grid with both ends of the range)")
 
     @classmethod
     def from_yaml(cls, path, overrides: dict | None = None) -> PlannerConfig:
@@ -185,6 +191,7 @@ class PlannerStats:
     slices: int = 0
     last_slice_time: float = 0.0  # [s]
     maintenance_pieces: int = 0  # deferred-work pieces run (index shards, model batches)
+    fan_instances: int = 0  # model-valued instances the action fan stored (action_fan.py)
 
 
 def default_action_names(action_dim: int) -> tuple[str, ...]:
@@ -266,6 +273,7 @@ class Planner:
             self.strategy: Strategy = NoPlanning(self)
         else:
             self.strategy = STRATEGIES[cfg.strategy](self)
+        self.fan = ActionFan(learner, model, cfg.action_fan) if cfg.action_fan else None
         self.stats = PlannerStats(strategy=cfg.strategy)
         self.last_rejection = ""
         self.closed = False
@@ -323,6 +331,8 @@ class Planner:
             self.sweep.record(s, a, float(r), s2, bool(terminal))
         if self.samples is not None:
             self.samples.add(s, a, float(r), s2, bool(terminal))
+        if self.fan is not None:
+            self.stats.fan_instances += self.fan.fill(s, a)
         self.strategy.on_observe(s, a, float(r), s2, bool(terminal))
         self.stats.transitions += 1
         self.stats.model_error = self.model.error
