@@ -69,7 +69,7 @@ def test_the_lane_rate_dbn_is_one_exact_model_of_the_simple_car_at_every_speed()
     assert np.all(median < [1e-3, 0.01]) and np.all(p95 < [5e-3, 0.06])
 
 
-@pytest.mark.parametrize("name", ["xi_gain", "rate_pd"])
+@pytest.mark.parametrize("name", ["xi_gain", "rate_pd", "rate_lqr"])
 def test_the_no_learning_control_laws_drive_every_track(name):
     from ibrl_controller.evaluation import control_laws
     from ibrl_controller.training import run_trial

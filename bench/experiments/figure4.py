@@ -420,7 +420,10 @@ def _control_rows(args, cells, hc_final: dict[str, float], summary: dict) -> lis
 
     hc_all = float(np.mean(list(hc_final.values())))
     rows = []
-    for name, law in control_laws().items():
+    params = args.controller_params  # the lane_rate laws use the run's action box if it has one
+    rate_run = params.get("steering_action") == "lateral_acceleration"
+    box = float(params.get("lateral_acceleration_range", 8.0)) if rate_run else 8.0
+    for name, law in control_laws(box).items():
         final, chatter = evaluate_greedy(args, law, cells)
         ratio = float(np.mean(list(final.values()))) / hc_all
         summary.setdefault("controls", {})[name] = dict(final=final, ratio=ratio, chatter=chatter)

@@ -33,20 +33,39 @@ class FixedLaw:
         return self.core.command_from_action(obs, action)
 
 
-def control_laws() -> dict[str, FixedLaw]:
+def lane_rate_lqr_gain(dt: float = 0.1, rate_weight: float = 0.05, action_weight: float = 1e-5):
+    """The LQR gain K (a = -K (y, dy/dt)) of the lane_rate state's exact model, the double
+    integrator y' = y + dt dy + dt^2 a / 2, dy' = dy + dt a, for the stage cost
+    y^2 + rate_weight (dy/dt)^2 + action_weight a^2 (the reward's 25 e^2 ~ 25 (dy/dt)^2 / v^2
+    is 0.02-0.11 (dy/dt)^2 at 15-35 m/s; a small action weight lets the box decide)."""
+    from scipy.linalg import solve_discrete_are
+
+    A = np.array([[1.0, dt], [0.0, 1.0]])
+    B = np.array([[dt * dt / 2], [dt]])
+    R = np.array([[action_weight]])
+    P = solve_discrete_are(A, B, np.diag([1.0, rate_weight]), R)
+    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)[0]
+
+
+def control_laws(lateral_acceleration_range: float = 8.0) -> dict[str, FixedLaw]:
     """The no-learning control rows of the lane results, by name. `xi_gain`: the feed-forward
     plus clip(-0.05 xi, +-0.05 rad) on the look-ahead point xi = y + 7 m sin(e) (the engineered
-    state's law); `rate_pd`: on the lane_rate state, the lateral acceleration
-    -(0.49 y + 1.4 dy/dt), critically damped at 0.7 rad/s, untuned (one choice, not searched)."""
+    state's law); on the lane_rate state, in lateral acceleration clipped to
+    +-lateral_acceleration_range: `rate_pd`, -(0.49 y + 1.4 dy/dt), critically damped at
+    0.7 rad/s, untuned (one choice, not searched); `rate_lqr`, the LQR law of the exact model
+    (lane_rate_lqr_gain; domain knowledge: the model and a cost close to the reward), what a
+    linear law gets within the action box."""
     xi = ControllerConfig(features=("lookahead_offset",))
     rate = ControllerConfig(
         features=("lateral_offset", "offset_rate"),
         steering_action="lateral_acceleration",
-        lateral_acceleration_range=8.0,
+        lateral_acceleration_range=lateral_acceleration_range,
     )
+    k = lane_rate_lqr_gain()
     return {
         "xi_gain": FixedLaw(xi, lambda s: -0.05 * s),
         "rate_pd": FixedLaw(rate, lambda s: np.array([-(0.49 * s[0] + 1.4 * s[1])])),
+        "rate_lqr": FixedLaw(rate, lambda s: np.array([-(k[0] * s[0] + k[1] * s[1])])),
     }
 
 
