@@ -180,6 +180,12 @@ class PurePursuitController:
         return steering, self.gains.k_speed * (obs.target_speed - obs.speed)
 
 
+def discrete_lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """K of u = -K x minimising sum x'Qx + u'Ru for x_{t+1} = A x_t + B u_t (discrete Riccati)."""
+    p = solve_discrete_are(a, b, q, r)
+    return np.linalg.solve(r + b.T @ p @ b, b.T @ p @ a)
+
+
 def lqr_gain(speed: float, wheelbase: float, dt: float, r: float, c: float) -> np.ndarray:
     """K (1x2) of the discrete LQR on x = [y, e], u = delta - delta_ff:
     x_{t+1} = A x_t + B u_t, exact zero-order hold of y' = V e, e' = (V / W) u."""
@@ -187,9 +193,7 @@ def lqr_gain(speed: float, wheelbase: float, dt: float, r: float, c: float) -> n
     a = np.array([[1.0, v * dt], [0.0, 1.0]])
     b = np.array([[v * v * dt * dt / (2.0 * wheelbase)], [v * dt / wheelbase]])
     q = np.diag([1.0, c * c]) * dt  # the reward -(y^2 + (c e)^2) dt per step
-    rr = np.array([[max(r, 1e-9) * dt]])
-    p = solve_discrete_are(a, b, q, rr)
-    return np.linalg.solve(rr + b.T @ p @ b, b.T @ p @ a)
+    return discrete_lqr_gain(a, b, q, np.array([[max(r, 1e-9) * dt]]))
 
 
 class LQRController:

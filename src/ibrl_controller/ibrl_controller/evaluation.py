@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from highway_sim.classic import discrete_lqr_gain
 from highway_sim.handcoded import HandcodedController
 from highway_sim.simulator import SimConfig, Simulator
 from ibrl_controller.controller import ControllerConfig, ControllerCore
@@ -38,13 +39,10 @@ def lane_rate_lqr_gain(dt: float = 0.1, rate_weight: float = 0.05, action_weight
     integrator y' = y + dt dy + dt^2 a / 2, dy' = dy + dt a, for the stage cost
     y^2 + rate_weight (dy/dt)^2 + action_weight a^2 (the reward's 25 e^2 ~ 25 (dy/dt)^2 / v^2
     is 0.02-0.11 (dy/dt)^2 at 15-35 m/s; a small action weight lets the box decide)."""
-    from scipy.linalg import solve_discrete_are
-
-    A = np.array([[1.0, dt], [0.0, 1.0]])
-    B = np.array([[dt * dt / 2], [dt]])
-    R = np.array([[action_weight]])
-    P = solve_discrete_are(A, B, np.diag([1.0, rate_weight]), R)
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)[0]
+    a = np.array([[1.0, dt], [0.0, 1.0]])
+    b = np.array([[dt * dt / 2], [dt]])
+    q, r = np.diag([1.0, rate_weight]), np.array([[action_weight]])
+    return discrete_lqr_gain(a, b, q, r)[0]
 
 
 def control_laws(lateral_acceleration_range: float = 8.0) -> dict[str, FixedLaw]:

@@ -29,11 +29,8 @@ class ActionFan:
     """fill(s, a) after each real transition: the fan at s if the learner stored (s, a)."""
 
     def __init__(self, learner: PlanningLearner, model, per_dim: int) -> None:
-        if per_dim < 2:
-            raise ValueError(f"action fan: per_dim must be >= 2 (the range's ends), got {per_dim}")
         self.learner, self.q, self.model = learner, learner.q, model
         self.grid = action_grid(self.q.action_low, self.q.action_high, per_dim)
-        self.added = 0  # fan instances stored so far
         self._unseen_from = self.q.memory.next_birth
 
     def fill(self, s: np.ndarray, a: np.ndarray) -> int:
@@ -54,7 +51,6 @@ class ActionFan:
         for row, value in zip(fan, values, strict=True):  # one at a time: the size bound
             q.add_instances(row[None], value[None])  # merges at max_instances after each
         self._unseen_from = mem.next_birth  # the fan's own births are not real instances
-        self.added += len(fan)
         return len(fan)
 
     def one_step_values(self, x: np.ndarray) -> np.ndarray:
