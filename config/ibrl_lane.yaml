@@ -38,3 +38,6 @@ ibrl_controller_node:
     learner.reward_max: 0.0        # every lane-following reward is <= 0: no stored value above 0
     learner.sigma_mode: "diagonal" # Sigma learned per dimension (the paper's Section 1.4)
     learner.state_warp: "none"     # the kernel sees the scaled state as it is
+    learner.epsilon_decay: 0.05    # epsilon reaches its 0.01 floor after 60 trials
+    # --- the safety supervisor (ibrl_controller.supervisor.SupervisorConfig; the rest at its defaults) ---
+    supervisor.enabled: false      # true: the hand-coded controller takes over a predicted road departure

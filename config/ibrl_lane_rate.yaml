@@ -18,7 +18,7 @@ ibrl_controller_node:
     feedforward_preview: -1        # curvature the feed-forward uses: -1 under the car, i = preview i
     steering_range: 0.05           # [rad] half-range of the learned steering action
     steering_action: "lateral_acceleration"  # angle | lateral_acceleration (m/s^2, turned into a tyre angle by the simple model's inverse)
-    lateral_acceleration_range: 8.0  # [m/s^2] half-range of the learned action when steering_action is lateral_acceleration
+    lateral_acceleration_range: 16.0  # [m/s^2] half-range of the learned action when steering_action is lateral_acceleration (the exact model's LQR law costs 1.16x the hand-coded within +-8, 1.02x within +-16)
     max_steering: 0.15             # [rad] limit of published steering commands
     throttle: "speed_controller"   # speed_controller | learned
     steering: "learned"            # learned | handcoded (the lane keeper steers; vehicle tracking, docs/traffic.md)
@@ -42,3 +42,6 @@ ibrl_controller_node:
     learner.reward_max: 0.0        # every lane-following reward is <= 0: no stored value above 0
     learner.sigma_mode: "off"      # a fixed metric: the state warp below needs it
     learner.state_warp: "signed_sqrt"  # u -> sign(u) sqrt(|u|) on the scaled state: one kernel width is 5 mm of y near the centre, 14 cm at 1 m (10 cm everywhere unwarped)
+    learner.epsilon_decay: 0.025   # epsilon reaches its 0.01 floor after 120 trials (0.05: 60), the supervisor keeping the extra exploration on the road
+    # --- the safety supervisor (ibrl_controller.supervisor.SupervisorConfig; the rest at its defaults) ---
+    supervisor.enabled: true       # the hand-coded controller takes over a predicted road departure; the learner learns from its steps

@@ -27,7 +27,7 @@ def _params(name: str) -> dict:
     ("lane", "rate", "differ"),
     [("ibrl_lane.yaml", "ibrl_lane_rate.yaml",
       {"features", "steering_action", "lateral_acceleration_range", "learner.sigma_mode",
-       "learner.state_warp"}),
+       "learner.state_warp", "learner.epsilon_decay", "supervisor.enabled"}),
      ("planner.yaml", "planner_lane_rate.yaml", {"features", "structure"})],
 )  # fmt: skip
 def test_the_lane_rate_files_differ_from_the_lane_files_only_in_the_representation(

@@ -206,11 +206,21 @@ def train(args, seed: int, build: Callable[[], Learner], checkpoint=None) -> Tra
                 off_road=s.termination_reason == "off_road",
                 steps=s.steps,
                 cpu=time.process_time() - cpu,
+                **_supervision(state.learner),
             )
         )
         if checkpoint is not None and checkpoint.due(i + 1) and i + 1 < args.trials:
             checkpoint.save(state)
     return state
+
+
+def _supervision(learner: Learner) -> dict:
+    """The safety supervisor's take-overs and the steps its fallback drove in the trial just
+    run (nothing when the learner has no supervisor)."""
+    sup = getattr(learner.core, "supervisor", None)
+    if sup is None:
+        return {}
+    return dict(interventions=sup.trial_interventions, supervised_steps=sup.trial_steps)
 
 
 def evaluate_trials(args, agent, cells) -> dict[str, list[dict]]:
@@ -230,6 +240,22 @@ def evaluate_trials(args, agent, cells) -> dict[str, list[dict]]:
                              chatter=steering_chatter(steering[CHATTER_SKIP:])))  # fmt: skip
         out[f"{track}@{speed:g}"] = rows
     return out
+
+
+def _supervised_share(runs: list[dict]) -> dict[str, list[float]]:
+    """Per seed, the percentage of training steps the supervisor's fallback drove, over all
+    trials and after trial 100; empty when the runs recorded no supervisor."""
+    if not runs or "supervised_steps" not in runs[0]["trials"][0]:
+        return {}
+
+    def share(rows):
+        steps = sum(t["steps"] for t in rows)
+        return round(100.0 * sum(t["supervised_steps"] for t in rows) / max(steps, 1), 3)
+
+    return dict(
+        all=[share(r["trials"]) for r in runs],
+        after_100=[share(r["trials"][100:]) for r in runs],
+    )
 
 
 def evaluate_greedy(args, agent, cells) -> tuple[dict[str, float], float]:
@@ -374,6 +400,7 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
         last_off = [
             max([t["trial"] for t in r["trials"] if t["off_road"]], default=0) for r in runs
         ]
+        supervised = _supervised_share(runs)
         lines += [
             "",
             f"Trials to a threshold: per cell, the first training trial (counting all trials) "
@@ -386,7 +413,13 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
             f"trial), per seed: {[round(x, 2) for x in chatter]} mrad (hand-coded: "
             f"{hc_chatter * 1e3:.2f} mrad). "
             f"Off-road trials per seed: {off}; last off-road trial per seed: {last_off}. "
-            f"Instances at the end: {[r['instances'] for r in runs]}. "
+            + (
+                f"Steps the supervisor's fallback drove, per seed: all trials {supervised['all']} "
+                f"%, after trial 100 {supervised['after_100']} %. "
+                if supervised
+                else ""
+            )
+            + f"Instances at the end: {[r['instances'] for r in runs]}. "
             f"Wall time per seed: {[round(r['wall']) for r in runs]} s; CPU time per training "
             f"trial (median, per seed): {[_cpu_per_trial(r) for r in runs]} s (hand-coded: "
             f"{[_cpu_per_trial(r) for r in ref_by_seed.values()]} s)."
@@ -407,6 +440,7 @@ def analyse(results: list[dict], args) -> tuple[str, dict]:
             off_road=off,
             last_off_road=last_off,
             trials_to_all={str(k): v for k, v in ttt_all.items()},
+            supervised_percent=supervised,
         )
         summary["learners"][name] = info
     lines += _control_rows(args, cells, hc_final, summary)
