@@ -120,3 +120,37 @@ def test_a_lateral_acceleration_action_has_the_same_effect_at_every_speed(speed)
         obs = sim.step(steering, 0.0).observation
         rate_change = core.features(obs)[1] - before
         assert rate_change == pytest.approx(a * 0.1, rel=0.1)
+
+
+def test_the_feedforward_lead_reads_the_curvature_ahead_of_the_car():
+    sim = Simulator(SimConfig(track="winding", speed=25.0, seed=1))
+    obs = dataclasses.replace(sim.reset(), curvature=0.0, preview_distance=(5.0, 10.0),
+                              preview_curvature=(0.004, 0.008))  # fmt: skip
+    under = ControllerCore(ControllerConfig())
+    assert under.feedforward_curvature(obs) == 0.0
+    lead = ControllerCore(ControllerConfig(feedforward_lead=0.1))  # 2.5 m ahead at 25 m/s
+    assert lead.feedforward_curvature(obs) == pytest.approx(0.002)
+    far = ControllerCore(ControllerConfig(feedforward_lead=1.0))  # 25 m: past the last sample
+    assert far.feedforward_curvature(obs) == pytest.approx(0.008)
+
+
+def test_half_a_step_of_feedforward_lead_follows_curvature_changes_more_closely():
+    """The command holds for a control step while the curvature changes along it: the
+    curvature half a step ahead is the step's mean, and the lateral error after the start
+    correction shrinks (the exact model's LQR law, winding at 35 m/s)."""
+    from highway_sim.trial import run_trial
+    from ibrl_controller.evaluation import FixedLaw, lane_rate_lqr_gain
+
+    k = lane_rate_lqr_gain()
+    tail = {}
+    for lead in (0.0, 0.05):
+        cfg = ControllerConfig(features=("lateral_offset", "offset_rate"), feedforward_lead=lead,
+                               steering_action="lateral_acceleration",
+                               lateral_acceleration_range=16.0)  # fmt: skip
+        law = FixedLaw(cfg, lambda s: np.array([-(k[0] * s[0] + k[1] * s[1])]))
+        sim = Simulator(SimConfig(track="winding", speed=35.0, seed=4, max_trial_time=60.0))
+        rewards: list[float] = []
+        run_trial(sim, law, lambda _, result, log=rewards: log.append(result.reward))
+        tail[lead] = -sum(rewards[100:])  # after the first 10 s
+    # measured: 2.1e-3 under the car, 1.8e-4 half a step ahead
+    assert tail[0.05] < 0.5 * tail[0.0]

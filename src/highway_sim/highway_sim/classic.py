@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from highway_sim.handcoded import DEFAULT_WHEELBASE, _interp_preview
+from highway_sim.handcoded import DEFAULT_WHEELBASE, curvature_ahead
 from highway_sim.track import Track
 from highway_sim.track_library import resolve_track
 from highway_sim.validation import param, validate
@@ -221,7 +221,7 @@ class LQRController:
     def command(self, obs) -> tuple[float, float]:
         g = self.gains
         w = _wheelbase(obs, self.wheelbase)
-        kappa = _interp_preview(obs, obs.speed * g.preview_time)
+        kappa = curvature_ahead(obs, obs.speed * g.preview_time)
         k = self.gain(obs.speed, w)
         u = -(k[0, 0] * obs.lateral_offset + k[0, 1] * obs.heading_error)
         steering = math.asin(min(max(w * kappa, -1.0), 1.0)) + u

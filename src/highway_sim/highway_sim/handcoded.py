@@ -94,7 +94,7 @@ def save_handcoded_gains(
     path.write_text("\n".join(lines) + "\n" + yaml.safe_dump(data, sort_keys=False))
 
 
-def _interp_preview(obs, distance: float) -> float:
+def curvature_ahead(obs, distance: float) -> float:
     """Curvature `distance` ahead, linear between the observation's preview samples."""
     d_prev, k_prev = 0.0, obs.curvature
     for d, k in zip(obs.preview_distance, obs.preview_curvature):
@@ -132,7 +132,7 @@ class HandcodedController:
         fields: lateral_offset, heading_error, curvature, preview_*, speed, target_speed)."""
         g = self.gains or default_gains(obs.dynamics)
         w = self.wheelbase or DEFAULT_WHEELBASE[obs.dynamics]
-        kappa = _interp_preview(obs, obs.speed * g.preview_time)
+        kappa = curvature_ahead(obs, obs.speed * g.preview_time)
         wk = min(max(w * kappa, -1.0), 1.0)
         steering = (
             math.asin(wk) - g.k_lateral * obs.lateral_offset - g.k_heading * obs.heading_error

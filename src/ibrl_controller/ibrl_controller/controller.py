@@ -34,6 +34,7 @@ from typing import Any
 
 import numpy as np
 
+from highway_sim.handcoded import curvature_ahead
 from highway_sim.validation import param, refuse_unknown, validate
 from ibrl_controller import lane_keepers
 from ibrl_controller.features import FeatureMap
@@ -64,6 +65,12 @@ class ControllerConfig:
     )
     feedforward_preview: int = param(
         -1, "curvature for the feed-forward: -1 under the car, i: preview i", ge=-1
+    )
+    feedforward_lead: float = param(
+        0.0,
+        "[s] with feedforward_preview -1: the feed-forward's curvature speed x lead ahead "
+        "(0: under the car; half a control step: the curvature along the step a command holds)",
+        ge=0.0,
     )
     steering_range: float = param(0.05, "[rad] half-range of the learned steering action", gt=0.0)
     steering_action: str = param(
@@ -248,8 +255,10 @@ class ControllerCore:
         return self.clamp(steering, acceleration)
 
     def feedforward_curvature(self, obs) -> float:
-        i = self.cfg.feedforward_preview
-        return obs.curvature if i < 0 else obs.preview_curvature[i]
+        i, lead = self.cfg.feedforward_preview, self.cfg.feedforward_lead
+        if i >= 0:
+            return obs.preview_curvature[i]
+        return curvature_ahead(obs, obs.speed * lead) if lead > 0.0 else obs.curvature
 
     def feedforward(self, obs) -> float:
         """Tyre angle that holds the curve: asin(W kappa) (Section 3)."""
