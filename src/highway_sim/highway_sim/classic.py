@@ -34,7 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from highway_sim.handcoded import DEFAULT_WHEELBASE, curvature_ahead
+from highway_sim.handcoded import DEFAULT_WHEELBASE
+from highway_sim.observation import curvature_ahead
 from highway_sim.track import Track
 from highway_sim.track_library import resolve_track
 from highway_sim.validation import param, validate

@@ -20,6 +20,7 @@ from pathlib import Path
 import yaml
 
 from highway_sim.dynamics import ComplexParams, SimpleParams
+from highway_sim.observation import curvature_ahead
 from highway_sim.validation import param, validate
 
 
@@ -92,17 +93,6 @@ def save_handcoded_gains(
              if line.startswith("#") and not line.startswith(f"# [{dynamics}]")]  # fmt: skip
     lines += [f"# [{dynamics}] {line}" for line in comment.splitlines()]
     path.write_text("\n".join(lines) + "\n" + yaml.safe_dump(data, sort_keys=False))
-
-
-def curvature_ahead(obs, distance: float) -> float:
-    """Curvature `distance` ahead, linear between the observation's preview samples."""
-    d_prev, k_prev = 0.0, obs.curvature
-    for d, k in zip(obs.preview_distance, obs.preview_curvature):
-        if distance <= d:
-            w = (distance - d_prev) / (d - d_prev) if d > d_prev else 1.0
-            return k_prev + w * (k - k_prev)
-        d_prev, k_prev = d, k
-    return k_prev
 
 
 # wheelbase the feed-forward uses for each dynamics model (simple: W; complex: lf + lr)

@@ -53,3 +53,14 @@ class Observation:
     dynamics: str
     # traffic scenarios only: the gap to the lead; else None
     tracking: TrackingObservation | None = None
+
+
+def curvature_ahead(obs, distance: float) -> float:
+    """Curvature `distance` ahead, linear between the observation's preview samples."""
+    d_prev, k_prev = 0.0, obs.curvature
+    for d, k in zip(obs.preview_distance, obs.preview_curvature):
+        if distance <= d:
+            w = (distance - d_prev) / (d - d_prev) if d > d_prev else 1.0
+            return k_prev + w * (k - k_prev)
+        d_prev, k_prev = d, k
+    return k_prev

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from highway_sim.handcoded import curvature_ahead
+from highway_sim.observation import curvature_ahead
 from highway_sim.validation import param, refuse_unknown, validate
 from ibrl_controller import lane_keepers
 from ibrl_controller.features import FeatureMap
