@@ -127,8 +127,10 @@ def test_sac_in_the_controllers_space_sees_and_acts_like_ibrl():
     obs, _ = env.reset(seed=1)
     raw = env.unwrapped.sim.observation
     assert obs.shape == (2,) and np.allclose(obs, space.core.features(raw) / [2.0, 1.0])
-    expected = space.core.command_from_action(raw, np.array([8.0]))[0]  # full right
+    box = space.core.cfg.lateral_acceleration_range
+    expected = space.core.command_from_action(raw, np.array([box]))[0]  # full right
     env.step(np.array([1.0], np.float32))
-    assert env.unwrapped.sim.observation.steering_angle == pytest.approx(expected, abs=1e-9)
+    # to float32 resolution: the wrapped env's action space is float32
+    assert env.unwrapped.sim.observation.steering_angle == pytest.approx(expected, rel=1e-7)
     out = peers.learner_job("sac", 0, args)
     assert out["curve"][-1]["steps"] >= 400 and math.isfinite(out["curve"][-1]["cost"])
