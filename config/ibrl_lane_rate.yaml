@@ -5,7 +5,8 @@
 # so one learner serves every speed (docs/results.md, "The lane_rate representation"). Domain
 # knowledge: the kinematic bicycle model (the action's conversion) and the curvature
 # feed-forward; that the states that matter lie near the set point (the state warp).
-# Everything else is config/ibrl_lane.yaml's (a test keeps the two in step).
+# Everything else is config/ibrl_lane.yaml's except two settings chosen on this state's screen,
+# epsilon decay and the safety supervisor (a test keeps the two files in step).
 # Every parameter, with unit and default: docs/parameters.md.
 ibrl_controller_node:
   ros__parameters:

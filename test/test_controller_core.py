@@ -136,8 +136,8 @@ def test_the_feedforward_lead_reads_the_curvature_ahead_of_the_car():
 
 def test_half_a_step_of_feedforward_lead_follows_curvature_changes_more_closely():
     """The command holds for a control step while the curvature changes along it: the
-    curvature half a step ahead is the step's mean, and the lateral error after the start
-    correction shrinks (the exact model's LQR law, winding at 35 m/s)."""
+    curvature half a step ahead is the step's mean, and the cost after the start correction
+    shrinks (the exact model's LQR law, winding at 35 m/s)."""
     from highway_sim.trial import run_trial
     from ibrl_controller.evaluation import FixedLaw, lane_rate_lqr_gain
 

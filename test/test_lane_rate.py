@@ -1,6 +1,6 @@
 """The `lane_rate` representation (config/ibrl_lane_rate.yaml, config/planner_lane_rate.yaml):
-its files differ from the `lane` files only where the representation does, and its DBN is one
-model of the simple car at every speed."""
+its files differ from the `lane` files only where the representation does (and in two settings
+chosen on its screen), and its DBN is one model of the simple car at every speed."""
 
 from __future__ import annotations
 
@@ -30,9 +30,7 @@ def _params(name: str) -> dict:
        "learner.state_warp", "learner.epsilon_decay", "supervisor.enabled"}),
      ("planner.yaml", "planner_lane_rate.yaml", {"features", "structure"})],
 )  # fmt: skip
-def test_the_lane_rate_files_differ_from_the_lane_files_only_in_the_representation(
-    lane, rate, differ
-):
+def test_the_lane_rate_files_differ_from_the_lane_files_only_where_named(lane, rate, differ):
     a, b = _params(lane), _params(rate)
     assert set(a) == set(b)
     assert {k for k in a if a[k] != b[k]} == differ

@@ -255,10 +255,10 @@ class ControllerCore:
         return self.clamp(steering, acceleration)
 
     def feedforward_curvature(self, obs) -> float:
-        i, lead = self.cfg.feedforward_preview, self.cfg.feedforward_lead
+        i = self.cfg.feedforward_preview
         if i >= 0:
             return obs.preview_curvature[i]
-        return curvature_ahead(obs, obs.speed * lead) if lead > 0.0 else obs.curvature
+        return curvature_ahead(obs, obs.speed * self.cfg.feedforward_lead)  # lead 0: under the car
 
     def feedforward(self, obs) -> float:
         """Tyre angle that holds the curve: asin(W kappa) (Section 3)."""
